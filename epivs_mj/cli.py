@@ -1,0 +1,137 @@
+"""Command line: ``epivs-mj run SCENARIO --out DIR [--set KEY=VALUE ...]`` and friends.
+
+Exit codes: 0 the run converged, 1 it ended without converging, 2 bad input (one line on stderr,
+no traceback), 130 / 143 interrupted by SIGINT / SIGTERM.
+"""
+
+from __future__ import annotations
+
+import argparse
+import os
+import signal
+import sys
+import time
+from pathlib import Path
+
+from .scenario import ScenarioError, check_runnable, load
+
+EXIT_CONVERGED, EXIT_NOT_CONVERGED, EXIT_BAD_INPUT = 0, 1, 2
+
+
+class BadInput(Exception):
+    """A user error: printed as one line, exit 2."""
+
+
+class _Signals:
+    """Turns SIGINT/SIGTERM into a flag the loop polls, so a run stops cleanly and keeps its log."""
+
+    def __init__(self) -> None:
+        self.signum: int | None = None
+
+    def __enter__(self) -> _Signals:
+        self._old = {s: signal.signal(s, self._handle) for s in (signal.SIGINT, signal.SIGTERM)}
+        return self
+
+    def _handle(self, signum: int, frame: object) -> None:
+        self.signum = signum
+
+    def __exit__(self, *exc: object) -> None:
+        for s, h in self._old.items():
+            signal.signal(s, h)
+
+    def __call__(self) -> bool:
+        return self.signum is not None
+
+
+def _prepare_out(out: str) -> Path:
+    path = Path(out)
+    try:
+        path.mkdir(parents=True, exist_ok=True)
+        probe = path / ".write-test"
+        probe.write_text("")
+        probe.unlink()
+    except OSError as exc:
+        raise BadInput(f"{out}: output folder cannot be written ({exc.strerror or exc})") from None
+    return path
+
+
+def cmd_run(args: argparse.Namespace) -> int:
+    from .loop import run
+
+    scn = load(args.scenario, args.set)
+    check_runnable(scn, Path(args.scenario).name)
+    out = _prepare_out(args.out)
+    progress = None
+    bar = None
+    if not args.quiet and sys.stderr.isatty():
+        from tqdm import tqdm
+
+        bar = tqdm(total=round(scn.duration_s, 1), unit="sim s", leave=False, file=sys.stderr)
+
+        def progress(t: float) -> None:
+            bar.n = round(min(t, scn.duration_s), 1)
+            bar.refresh() if int(t * 10) % 10 == 0 else None
+
+    t0 = time.perf_counter()
+    with _Signals() as sig:
+        metrics = run(scn, out, should_stop=sig, progress=progress)
+    if bar is not None:
+        bar.close()
+    if metrics["stop_reason"] in ("too_few_features", "aligned_start") and metrics["steps"] == 0:
+        print(f"epivs-mj: error: {args.scenario}: {metrics['message']}", file=sys.stderr)
+        return EXIT_BAD_INPUT
+    if not args.quiet:
+        fe = metrics["final_error"]
+        print(f"{scn.name}: {metrics['stop_reason']} after {metrics['sim_time_s']:.2f} s sim, "
+              f"position error {fe['position_m'] * 100:.2f} cm, heading error "
+              f"{fe['heading_deg']:.3f} deg, wall {time.perf_counter() - t0:.2f} s -> {out}")
+    if metrics["stop_reason"] == "error":
+        print(f"epivs-mj: run failed: {metrics['message']}", file=sys.stderr)
+    if sig.signum is not None:
+        return 128 + sig.signum
+    return EXIT_CONVERGED if metrics["converged"] else EXIT_NOT_CONVERGED
+
+
+def cmd_check(args: argparse.Namespace) -> int:
+    scn = load(args.scenario, args.set)
+    check_runnable(scn, Path(args.scenario).name)
+    print(f"{args.scenario}: ok ({scn.sensing} sensing, {scn.plant} plant)")
+    return 0
+
+
+def build_parser() -> argparse.ArgumentParser:
+    p = argparse.ArgumentParser(prog="epivs-mj", description=__doc__.splitlines()[0])
+    sub = p.add_subparsers(dest="command", required=True)
+
+    r = sub.add_parser("run", help="run one scenario headless")
+    r.add_argument("scenario", help="scenario TOML file")
+    r.add_argument("--out", required=True, help="run folder (log.csv, metrics.json, ...)")
+    r.add_argument("--set", action="append", default=[], metavar="KEY=VALUE",
+                   help="override a dotted key, e.g. --set camera.noise_px=0.5")
+    r.add_argument("--quiet", action="store_true", help="no progress bar or summary line")
+    r.set_defaults(func=cmd_run)
+
+    c = sub.add_parser("check", help="validate a scenario file")
+    c.add_argument("scenario")
+    c.add_argument("--set", action="append", default=[], metavar="KEY=VALUE")
+    c.set_defaults(func=cmd_check)
+    return p
+
+
+def main(argv: list[str] | None = None) -> int:
+    parser = build_parser()
+    args = parser.parse_args(argv)
+    try:
+        return args.func(args)
+    except (ScenarioError, BadInput) as exc:
+        print(f"epivs-mj: error: {exc}", file=sys.stderr)
+        return EXIT_BAD_INPUT
+    except KeyboardInterrupt:
+        print("epivs-mj: interrupted", file=sys.stderr)
+        return 130
+
+
+
+if __name__ == "__main__":  # pragma: no cover
+    os.environ.setdefault("MUJOCO_GL", "egl")
+    sys.exit(main())

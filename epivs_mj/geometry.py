@@ -1,0 +1,259 @@
+"""Cameras and the pairwise epipolar geometry of three views (paper section 2).
+
+Pure numpy. Conventions follow the paper (eq. 2, Fig. 1a and 2):
+
+* Planar poses ``Pose(x, z, phi)`` in the target frame C3 = (0, 0, 0): ``x`` lateral, ``z`` forward
+  (the target camera looks along +z), ``phi`` the heading. Kinematics x' = -sin(phi) v,
+  z' = cos(phi) v, phi' = w (eq. 2).
+* A camera at heading ``phi`` has its optical axis (forward) along (-sin phi, cos phi) and its image
+  x-axis (lateral) along (cos phi, sin phi) in the (x, z) plane. In 3D this is the computer-vision
+  frame: x right, y down, z forward; world points are (x, y, z) with y pointing down.
+* Image coordinates are pixels relative to the image centre (the principal point the controller
+  assumes); ``Camera.principal_px`` is the true offset of the principal point from that centre.
+* ``e_ab`` is the x-coordinate of camera b's centre in image a (eqs. 3-5).
+"""
+
+from __future__ import annotations
+
+import math
+from dataclasses import dataclass
+from typing import NamedTuple
+
+import numpy as np
+
+
+class Pose(NamedTuple):
+    """Planar camera pose in the target frame: x, z (m) and heading phi (rad), eq. (2)."""
+
+    x: float
+    z: float
+    phi: float
+
+
+@dataclass(frozen=True)
+class Camera:
+    """A pinhole camera without skew, eq. (1).
+
+    Attributes:
+        width, height: image size (pixels).
+        focal_mm: focal length f (mm).
+        pixel_um: pixel size (micrometres); alpha_x = alpha_y = f / pixel size.
+        principal_px: (x0, y0), offset of the principal point from the image centre (pixels).
+    """
+
+    width: int = 640
+    height: int = 480
+    focal_mm: float = 6.0
+    pixel_um: float = 10.0
+    principal_px: tuple[float, float] = (0.0, 0.0)
+
+    @property
+    def alpha(self) -> float:
+        """alpha_x = f m_x (pixels), eq. (1)."""
+        return alpha_x(self.focal_mm, self.pixel_um)
+
+    @property
+    def K(self) -> np.ndarray:
+        """3x3 calibration matrix of eq. (1), in centre-relative pixel coordinates."""
+        a = self.alpha
+        x0, y0 = self.principal_px
+        return np.array([[a, 0.0, x0], [0.0, a, y0], [0.0, 0.0, 1.0]])
+
+    @property
+    def K_opencv(self) -> np.ndarray:
+        """Calibration matrix in OpenCV pixel coordinates (pixel centres on integers).
+
+        The image centre is at ((W - 1) / 2, (H - 1) / 2) there, not (W/2, H/2).
+        """
+        K = self.K.copy()
+        K[0, 2] += (self.width - 1) / 2.0
+        K[1, 2] += (self.height - 1) / 2.0
+        return K
+
+    def project(self, pose: Pose, points: np.ndarray) -> tuple[np.ndarray, np.ndarray]:
+        """Project world points (N, 3) seen from ``pose``.
+
+        Returns (uv, visible): uv (N, 2) centre-relative pixels, visible (N,) bool for points in
+        front of the camera and inside the image.
+        """
+        pc = world_to_camera(pose, points)
+        zc = pc[:, 2]
+        with np.errstate(divide="ignore", invalid="ignore"):
+            uv = self.alpha * pc[:, :2] / zc[:, None] + np.asarray(self.principal_px)
+        half = np.array([self.width / 2.0, self.height / 2.0])
+        visible = (zc > 1e-6) & np.all(np.abs(uv) < half, axis=1)
+        return uv, visible
+
+
+def alpha_x(focal_mm: float, pixel_um: float) -> float:
+    """alpha_x = f / pixel size in pixels, eq. (1)."""
+    return focal_mm * 1e-3 / (pixel_um * 1e-6)
+
+
+def world_to_camera(pose: Pose, points: np.ndarray) -> np.ndarray:
+    """World points (N, 3) = (x, y down, z) into the camera frame of ``pose`` (x right, y down, z fwd)."""
+    p = np.asarray(points, dtype=float)
+    dx = p[:, 0] - pose.x
+    dz = p[:, 2] - pose.z
+    c, s = math.cos(pose.phi), math.sin(pose.phi)
+    return np.column_stack((c * dx + s * dz, p[:, 1], -s * dx + c * dz))
+
+
+def epipole(a: Pose, b: Pose, alpha: float) -> float:
+    """x-coordinate of camera b's centre in image a (pixels), the general form of eqs. (3)-(5).
+
+    alpha times lateral over forward coordinate of C_b - C_a in camera a's frame. Infinite or NaN
+    when the centres coincide or b lies in a's image plane (no finite epipole).
+    """
+    dx, dz = b.x - a.x, b.z - a.z
+    c, s = math.cos(a.phi), math.sin(a.phi)
+    lat = c * dx + s * dz
+    fwd = -s * dx + c * dz
+    if fwd == 0.0:
+        return math.nan if lat == 0.0 else math.copysign(math.inf, lat)
+    return alpha * lat / fwd
+
+
+TARGET = Pose(0.0, 0.0, 0.0)
+
+
+class Epipoles(NamedTuple):
+    """Epipole x-coordinates (pixels) among the initial C1, current C2 and target C3 views."""
+
+    e13: float
+    e31: float
+    e23: float
+    e32: float
+    e12: float
+    e21: float
+
+
+def epipoles_three_views(c1: Pose, c2: Pose, alpha: float) -> Epipoles:
+    """The six epipoles of eqs. (3)-(5) for C1, C2 and the target C3 = (0, 0, 0)."""
+    return Epipoles(
+        e13=epipole(c1, TARGET, alpha),
+        e31=epipole(TARGET, c1, alpha),
+        e23=epipole(c2, TARGET, alpha),
+        e32=epipole(TARGET, c2, alpha),
+        e12=epipole(c1, c2, alpha),
+        e21=epipole(c2, c1, alpha),
+    )
+
+
+class Polar(NamedTuple):
+    """Polar coordinates of C2 about the target, eq. (6): x2 = -d23 sin psi2, z2 = d23 cos psi2."""
+
+    d23: float
+    psi2: float
+
+
+def polar_from_pose(c2: Pose) -> Polar:
+    """Signed polar coordinates of eq. (6); d23 < 0 behind the target (z2 < 0), |psi2| < pi/2."""
+    psi = -math.atan(c2.x / c2.z) if c2.z != 0.0 else math.copysign(math.pi / 2, -c2.x)
+    d = c2.z / math.cos(psi) if c2.z != 0.0 else -c2.x / math.sin(psi)
+    return Polar(d, psi)
+
+
+def angles_from_epipoles(e23: float, e32: float, alpha: float) -> tuple[float, float]:
+    """(phi2 - psi2, psi2) from the epipoles, below eq. (6).
+
+    psi2 = -arctan(e32 / alpha), phi2 - psi2 = arctan(e23 / alpha).
+    """
+    return math.atan(e23 / alpha), -math.atan(e32 / alpha)
+
+
+def decoupling_matrix(phi2: float, psi2: float, d23: float, alpha: float) -> np.ndarray:
+    """M of eq. (10): d/dt (e23, e32) = M (v, w). ``d23`` is the *signed* distance of eq. (6)."""
+    a = phi2 - psi2
+    s, c1, c2 = math.sin(a), math.cos(a), math.cos(psi2)
+    return np.array(
+        [[-alpha * s / (d23 * c1 * c1), alpha / (c1 * c1)], [-alpha * s / (d23 * c2 * c2), 0.0]]
+    )
+
+
+def decoupling_matrix_inv(phi2_minus_psi2: float, psi2: float, d23: float, alpha: float) -> np.ndarray:
+    """M^-1 of eq. (11) (singular when sin(phi2 - psi2) = 0). ``d23`` signed, as in eq. (6)."""
+    s = math.sin(phi2_minus_psi2)
+    c1sq = math.cos(phi2_minus_psi2) ** 2
+    c2sq = math.cos(psi2) ** 2
+    return np.array([[0.0, -d23 * c2sq / s], [c1sq, -c2sq]]) / alpha
+
+
+def depth_gain(phi1_minus_psi12: float, phi2_minus_psi12: float, d12: float, alpha: float) -> float:
+    """g of eq. (19): d/dt e12 = g v, g = alpha sin(phi2 - psi12) / (d12 cos^2(phi1 - psi12)).
+
+    ``d12`` is the signed distance of eq. (7) (negative when C1 is behind C2).
+    """
+    return alpha * math.sin(phi2_minus_psi12) / (d12 * math.cos(phi1_minus_psi12) ** 2)
+
+
+# --- epipoles from the fundamental matrix -------------------------------------------------------
+
+
+def null_vector(A: np.ndarray) -> np.ndarray:
+    """Unit right null vector of a 3x3 matrix (last right singular vector)."""
+    _, _, vt = np.linalg.svd(A)
+    return vt[-1]
+
+
+def epipoles_from_F(F: np.ndarray) -> tuple[float, float]:
+    """x-coordinates of the two epipoles of F, where x_b^T F x_a = 0 for points x_a, x_b.
+
+    Returns (e_ab, e_ba): e_ab in image a is the null vector of F (F e = 0), e_ba in image b that of
+    F^T. Coordinates are those of the points F was estimated from (centre-relative pixels here).
+    An epipole at infinity (third coordinate 0) comes back as +-inf.
+    """
+    out = []
+    for e in (null_vector(F), null_vector(F.T)):
+        if e[2] == 0.0:
+            out.append(math.copysign(math.inf, e[0]))
+        else:
+            out.append(float(e[0] / e[2]))
+    return out[0], out[1]
+
+
+def fundamental_8point(pa: np.ndarray, pb: np.ndarray) -> np.ndarray:
+    """Normalised 8-point estimate of F from (N >= 8, 2) correspondences, x_b^T F x_a = 0.
+
+    Hartley's algorithm (Hartley & Zisserman, sec. 11.2): translate and scale each image's points
+    to zero mean and RMS distance sqrt(2), solve the linear system by SVD, enforce rank 2, undo the
+    normalisation. Float64 throughout (OpenCV's 8-point loses ~1e-5 px on exact points).
+    """
+    Ta, qa = _normalise(pa)
+    Tb, qb = _normalise(pb)
+    A = np.column_stack([qb[:, [0]] * qa, qb[:, [0]], qb[:, [1]] * qa, qb[:, [1]], qa,
+                         np.ones(len(qa))])
+    # Column order: b_x a_x, b_x a_y, b_x, b_y a_x, b_y a_y, b_y, a_x, a_y, 1 -> F row-major.
+    f = np.linalg.svd(A, full_matrices=False)[2][-1]
+    U, S, Vt = np.linalg.svd(f.reshape(3, 3))
+    F = U @ np.diag([S[0], S[1], 0.0]) @ Vt
+    F = Tb.T @ F @ Ta
+    return F / np.linalg.norm(F)
+
+
+def _normalise(p: np.ndarray) -> tuple[np.ndarray, np.ndarray]:
+    p = np.asarray(p, dtype=float)
+    c = p.mean(axis=0)
+    rms = math.sqrt(np.mean(np.sum((p - c) ** 2, axis=1)))
+    s = math.sqrt(2.0) / rms if rms > 0 else 1.0
+    T = np.array([[s, 0.0, -s * c[0]], [0.0, s, -s * c[1]], [0.0, 0.0, 1.0]])
+    return T, (p - c) * s
+
+
+def fundamental_from_poses(a: Pose, b: Pose, cam: Camera) -> np.ndarray:
+    """Analytic F with x_b^T F x_a = 0 for the pinhole ``cam`` at poses a and b (centre-relative px)."""
+    Ra, ta = _extrinsics(a)
+    Rb, tb = _extrinsics(b)
+    R = Rb @ Ra.T
+    t = tb - R @ ta
+    tx = np.array([[0, -t[2], t[1]], [t[2], 0, -t[0]], [-t[1], t[0], 0]])
+    Kinv = np.linalg.inv(cam.K)
+    F = Kinv.T @ tx @ R @ Kinv
+    return F / np.linalg.norm(F)
+
+
+def _extrinsics(p: Pose) -> tuple[np.ndarray, np.ndarray]:
+    """(R, t) with X_cam = R X_world + t for the conventions of ``world_to_camera``."""
+    c, s = math.cos(p.phi), math.sin(p.phi)
+    R = np.array([[c, 0.0, s], [0.0, 1.0, 0.0], [-s, 0.0, c]])
+    return R, -R @ np.array([p.x, 0.0, p.z])

@@ -1,0 +1,283 @@
+"""The loop: owns the clock, runs sensing -> controller -> latency queue -> plant, records.
+
+One control period: measure the epipoles from the current image, compute (v, w), queue it to take
+effect ``latency_s`` later, advance the plant a whole number of timesteps. Every period is one row
+of ``log.csv``; a last row holds the final state. The run ends with a named ``stop_reason``:
+``converged`` (the law's stop condition |e12 - e13| < stop_px), ``timeout``, ``aligned_start``,
+``too_few_features``, ``degenerate_geometry``, ``invalid_epipole``, ``left_workspace``,
+``physics_warning``, ``interrupted`` or ``error``.
+"""
+
+from __future__ import annotations
+
+import math
+import time
+from collections import deque
+from collections.abc import Callable
+from pathlib import Path
+
+import numpy as np
+
+from . import record
+from .controller import AlignedStartError, EpipolarSMC, Gains, Measured
+from .geometry import Pose, alpha_x
+from .plant import Plant
+from .scenario import Scenario, dumps
+from .sensing import ExactSensing, PointsSensing, Sensing, SensingFailure, paper_points
+
+#: Consecutive periods without a usable epipole before the run stops with ``invalid_epipole``.
+MAX_HOLD_S = 1.0
+
+
+def gains_of(scn: Scenario) -> Gains:
+    """The controller's beliefs and gains from the scenario's ``[controller]``."""
+    c = scn.controller
+    return Gains(
+        alpha_e=alpha_x(c.focal_mm, c.pixel_um), d23_e=c.d23_m, d12_e=c.d12_m, T=c.T_s,
+        T_h=c.threshold_rad, kappa_c=c.kappa_c, kappa_t=c.kappa_t, lambda_c=c.lambda_c,
+        lambda_t=c.lambda_t, k_v=c.k_v, k_w=c.k_w, k0=c.k0, k1=c.k1,
+        e23_switch_px=c.e23_switch_px, stop_px=c.stop_px, v_max=c.v_max,
+        w_max=math.radians(c.w_max_deg), escape_band=c.escape_band, boundary_px=c.boundary_px,
+        aligned_tol_px=c.aligned_tol_px, final_heading=c.final_heading,
+        stop_heading_px=c.stop_heading_px,
+    )
+
+
+def make_plant(scn: Scenario) -> Plant:
+    """The plant the scenario names."""
+    if scn.plant == "kinematic":
+        from .plant import KinematicPlant
+
+        return KinematicPlant(scn.sim.timestep_s)
+    from .plant_mujoco import MujocoPlant
+
+    return MujocoPlant(scn.camera.camera, timestep=scn.sim.timestep_s)
+
+
+def point_cloud(scn: Scenario) -> np.ndarray:
+    """The 3D points of ``sensing = "points"``: the paper's cloud or the MuJoCo scene's corners."""
+    cloud = scn.points.cloud
+    if cloud == "auto":
+        cloud = "patterns" if scn.plant == "mujoco" else "paper"
+    if cloud == "paper":
+        return paper_points()
+    from .patterns import pattern_corners
+
+    return pattern_corners()
+
+
+def make_sensing(scn: Scenario, plant: Plant, rng: np.random.Generator) -> Sensing:
+    """The sensing the scenario names."""
+    cam = scn.camera.camera
+    if scn.sensing == "exact":
+        return ExactSensing(cam, scn.camera.noise_px, rng)
+    if scn.sensing == "points":
+        return PointsSensing(cam, point_cloud(scn), scn.camera.noise_px, rng)
+    from .rendered import RenderedSensing
+
+    return RenderedSensing(scn, plant, rng)
+
+
+def _wrap(a: float) -> float:
+    return (a + math.pi) % (2.0 * math.pi) - math.pi
+
+
+class Run:
+    """One run of a scenario; ``execute`` returns the metrics and leaves files in ``out_dir``."""
+
+    def __init__(self, scn: Scenario, out_dir: Path, *, should_stop: Callable[[], bool] | None = None,
+                 progress: Callable[[float], None] | None = None):
+        self.scn = scn
+        self.out = Path(out_dir)
+        self.should_stop = should_stop or (lambda: False)
+        self.progress = progress
+        self.rows = 0
+
+    def execute(self) -> dict:
+        scn = self.scn
+        wall0 = time.perf_counter()
+        self.out.mkdir(parents=True, exist_ok=True)
+        record.write_atomic(self.out / "scenario.toml", dumps(scn))
+        log = record.LogWriter(self.out / "log.csv")
+        self._timing = record.LogWriter(self.out / "timing.csv", record.TIMING_COLUMNS)
+        stats = _Stats()
+        plant = None
+        reason, message = "error", ""
+        try:
+            rng = np.random.default_rng(scn.seed)
+            plant = make_plant(scn)
+            reason, message = self._loop(plant, rng, log, stats)
+        except SensingFailure as exc:
+            reason, message = exc.reason, str(exc)
+        except AlignedStartError as exc:
+            reason, message = "aligned_start", str(exc)
+        except Exception as exc:  # noqa: BLE001 - a run never ends in a traceback; say what happened
+            reason, message = "error", f"{type(exc).__name__}: {exc}"
+        finally:
+            if plant is not None and self.rows > 0:
+                self._final_row(log, plant, stats)
+            log.close()
+            self._timing.close()
+            if plant is not None:
+                plant.close()
+        metrics = stats.metrics(scn, reason, message, time.perf_counter() - wall0)
+        record.write_json(self.out / "metrics.json", metrics)
+        return metrics
+
+    def _loop(self, plant: Plant, rng: np.random.Generator, log: record.LogWriter,
+              stats: _Stats) -> tuple[str, str]:
+        scn = self.scn
+        dt = plant.timestep
+        period = round(1.0 / (scn.camera.rate_hz * dt))
+        lat = round(scn.camera.latency_s / dt)
+        n_end = round(scn.duration_s / dt)
+        max_hold = max(1, round(MAX_HOLD_S * scn.camera.rate_hz))
+
+        start = scn.start.pose
+        plant.reset(start)
+        stats.pose = start
+        sensing = make_sensing(scn, plant, rng)
+        ctrl = EpipolarSMC(gains_of(scn))
+        e13, e31 = sensing.start(start)
+        stats.e13, stats.e31 = e13, e31
+        reading = sensing.measure(start)
+        ctrl.reset(e13, e31, reading.e23, reading.e32)
+
+        pending: deque[tuple[int, float, float]] = deque()
+        k = 0  # plant steps since the start
+        holds = 0
+        while True:
+            t = k * dt
+            if k > 0:
+                reading = sensing.measure(plant.pose())
+            c0 = time.perf_counter()
+            cmd = ctrl(t, Measured(reading.e23, reading.e32, reading.e12, reading.e21,
+                                   reading.e22ar))
+            control_ms = (time.perf_counter() - c0) * 1e3
+            if cmd.store_aligned:
+                sensing.store_aligned()
+                stats.t_step2 = t
+            self._row(log, t, plant, cmd, reading, e13, e31, control_ms, stats)
+            if cmd.mode == "depth_e22ar" and stats.t_e22ar is None:
+                stats.t_e22ar = t
+            if cmd.stop:
+                return "converged", "|e12 - e13| below controller.stop_px"
+            holds = holds + 1 if cmd.mode == "hold" else 0
+            if holds >= max_hold:
+                return "invalid_epipole", reading.problem or "no usable epipole for a second"
+            if k >= n_end:
+                return "timeout", f"duration_s = {scn.duration_s:g} s reached"
+            if self.should_stop():
+                return "interrupted", "stopped by a signal"
+            pending.append((k + lat, cmd.v, cmd.w))
+            end = k + period
+            while k < end:
+                while pending and pending[0][0] <= k:
+                    _, v, w = pending.popleft()
+                    plant.set_command(v, w)
+                nxt = min(end, pending[0][0]) if pending else end
+                plant.step(nxt - k)
+                k = nxt
+            pose = plant.pose()
+            stats.pose = pose
+            stats.sim_time = k * dt
+            warn = plant.warning()
+            if warn:
+                return "physics_warning", warn
+            if math.hypot(pose.x, pose.z) > scn.limits.max_distance_m:
+                return "left_workspace", f"more than {scn.limits.max_distance_m:g} m from the target"
+            if self.progress is not None:
+                self.progress(k * dt)
+
+    def _row(self, log: record.LogWriter, t: float, plant: Plant, cmd, reading, e13: float,
+             e31: float, control_ms: float, stats: _Stats) -> None:
+        pose = plant.pose()
+        wl_c, wr_c, wl, wr = plant.wheel_speeds()
+        stats.add(cmd)
+        log.write({
+            "t": t, "x": pose.x, "z": pose.z, "phi": pose.phi, "v": cmd.v, "w": cmd.w,
+            "v_raw": cmd.v_raw, "w_raw": cmd.w_raw, "step": cmd.step, "mode": cmd.mode,
+            "e13": e13, "e31": e31, "e23": reading.e23, "e32": reading.e32, "e12": reading.e12,
+            "e21": reading.e21, "e22ar": reading.e22ar, "e2ar2": reading.e2ar2,
+            "e23_ref": cmd.e23_ref, "e32_ref": cmd.e32_ref,
+            "wl_cmd": wl_c, "wr_cmd": wr_c, "wl": wl, "wr": wr,
+            "n12": reading.n12, "n23": reading.n23, "n22ar": reading.n22ar,
+            "inliers12": reading.inliers12, "inliers23": reading.inliers23,
+            "inliers22ar": reading.inliers22ar,
+        })
+        self._timing.write({"t": t, "render_ms": reading.render_ms, "track_ms": reading.track_ms,
+                            "estimate_ms": reading.estimate_ms, "control_ms": control_ms})
+        self.rows += 1
+        stats.pose = pose
+        stats.sim_time = t
+
+
+    def _final_row(self, log: record.LogWriter, plant: Plant, stats: _Stats) -> None:
+        """The last row of log.csv: the state the run ended in."""
+        pose = plant.pose()
+        wl_c, wr_c, wl, wr = plant.wheel_speeds()
+        log.write({"t": stats.sim_time, "x": pose.x, "z": pose.z, "phi": pose.phi, "mode": "final",
+                   "wl_cmd": wl_c, "wr_cmd": wr_c, "wl": wl, "wr": wr})
+        stats.pose = pose
+
+
+class _Stats:
+    """Running figures for metrics.json."""
+
+    def __init__(self) -> None:
+        self.pose = Pose(math.nan, math.nan, math.nan)
+        self.sim_time = 0.0
+        self.steps = 0
+        self.max_v = self.max_w = self.max_v_raw = self.max_w_raw = 0.0
+        self.saturated = 0
+        self.tv_w = 0.0
+        self._w_prev: float | None = None
+        self.e13 = self.e31 = math.nan
+        self.t_step2: float | None = None
+        self.t_e22ar: float | None = None
+
+    def add(self, cmd) -> None:
+        self.steps += 1
+        self.max_v = max(self.max_v, abs(cmd.v))
+        self.max_w = max(self.max_w, abs(cmd.w))
+        self.max_v_raw = max(self.max_v_raw, abs(cmd.v_raw))
+        self.max_w_raw = max(self.max_w_raw, abs(cmd.w_raw))
+        self.saturated += cmd.v != cmd.v_raw or cmd.w != cmd.w_raw
+        if self._w_prev is not None:
+            self.tv_w += abs(cmd.w - self._w_prev)
+        self._w_prev = cmd.w
+
+    def metrics(self, scn: Scenario, reason: str, message: str, wall: float) -> dict:
+        p = self.pose
+        pos = math.hypot(p.x, p.z)
+        head = abs(math.degrees(_wrap(p.phi)))
+        return {
+            "name": scn.name,
+            "converged": reason == "converged",
+            "stop_reason": reason,
+            "message": message,
+            "goal_reached": bool(pos <= scn.goal.position_m and head <= scn.goal.heading_deg),
+            "final_error": {"position_m": pos, "heading_deg": head},
+            "final_pose": {"x_m": p.x, "z_m": p.z, "phi_deg": math.degrees(p.phi)},
+            "sim_time_s": self.sim_time,
+            "wall_time_s": wall,
+            "steps": self.steps,
+            "max_abs_v": self.max_v,
+            "max_abs_w": self.max_w,
+            "max_abs_v_unsaturated": self.max_v_raw,
+            "max_abs_w_unsaturated": self.max_w_raw,
+            "saturated_periods": self.saturated,
+            "w_total_variation": self.tv_w,
+            "e13": self.e13,
+            "e31": self.e31,
+            "t_step2_s": self.t_step2,
+            "t_e22ar_s": self.t_e22ar,
+            "seed": scn.seed,
+            "sensing": scn.sensing,
+            "plant": scn.plant,
+        }
+
+
+def run(scn: Scenario, out_dir: Path | str, **kw) -> dict:
+    """Run ``scn`` and write ``log.csv``, ``metrics.json`` and ``scenario.toml`` in ``out_dir``."""
+    return Run(scn, Path(out_dir), **kw).execute()

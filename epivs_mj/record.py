@@ -1,0 +1,91 @@
+"""Run records: ``log.csv`` written and flushed as the run goes, files replaced atomically.
+
+The column list is a public contract (see docs/scenarios.md); columns are only ever added.
+"""
+
+from __future__ import annotations
+
+import json
+import math
+import os
+import tempfile
+from pathlib import Path
+from typing import Any
+
+#: log.csv columns, in order. Pose in m, m, rad; velocities in m/s, rad/s; epipoles in px.
+COLUMNS = (
+    "t", "x", "z", "phi", "v", "w", "v_raw", "w_raw", "step", "mode",
+    "e13", "e31", "e23", "e32", "e12", "e21", "e22ar", "e2ar2", "e23_ref", "e32_ref",
+    "wl_cmd", "wr_cmd", "wl", "wr",
+    "n12", "n23", "n22ar", "inliers12", "inliers23", "inliers22ar",
+)
+
+#: timing.csv columns: wall-clock stage costs per control period (ms). Kept out of log.csv so that
+#: the same scenario and seed give a byte-identical log.
+TIMING_COLUMNS = ("t", "render_ms", "track_ms", "estimate_ms", "control_ms")
+
+
+def fmt(value: Any) -> str:
+    """A CSV cell: empty for None/NaN, repr-exact floats (so logs compare byte for byte)."""
+    if value is None:
+        return ""
+    if isinstance(value, float):
+        if math.isnan(value):
+            return ""
+        return repr(value)
+    return str(value)
+
+
+class LogWriter:
+    """Appends rows to a CSV file (``log.csv`` by default); flushes every ``flush_every`` rows."""
+
+    def __init__(self, path: Path, columns: tuple[str, ...] = COLUMNS, flush_every: int = 50):
+        self.path = path
+        self.columns = columns
+        self._f = open(path, "w", buffering=1 << 16)
+        self._f.write(",".join(columns) + "\n")
+        self._n = 0
+        self._flush_every = flush_every
+
+    def write(self, row: dict) -> None:
+        self._f.write(",".join(fmt(row.get(c)) for c in self.columns) + "\n")
+        self._n += 1
+        if self._n % self._flush_every == 0:
+            self._f.flush()
+
+    def close(self) -> None:
+        if not self._f.closed:
+            self._f.flush()
+            os.fsync(self._f.fileno())
+            self._f.close()
+
+
+def write_atomic(path: Path, text: str) -> None:
+    """Write ``text`` to ``path`` through a temporary file and a rename: never a torn file."""
+    path = Path(path)
+    fd, tmp = tempfile.mkstemp(dir=path.parent, prefix=f".{path.name}.", suffix=".tmp")
+    try:
+        with os.fdopen(fd, "w") as f:
+            f.write(text)
+            f.flush()
+            os.fsync(f.fileno())
+        os.replace(tmp, path)
+    except BaseException:
+        if os.path.exists(tmp):
+            os.unlink(tmp)
+        raise
+
+
+def write_json(path: Path, data: dict) -> None:
+    """Atomic, pretty JSON (NaN written as null)."""
+
+    def clean(v: Any) -> Any:
+        if isinstance(v, float) and not math.isfinite(v):
+            return None
+        if isinstance(v, dict):
+            return {k: clean(x) for k, x in v.items()}
+        if isinstance(v, (list, tuple)):
+            return [clean(x) for x in v]
+        return v
+
+    write_atomic(path, json.dumps(clean(data), indent=2, sort_keys=False) + "\n")

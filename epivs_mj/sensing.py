@@ -1,0 +1,192 @@
+"""Sensing: the world in, measured epipoles out.
+
+Two ideal kinds behind one interface (``start``, ``measure``, ``store_aligned``):
+
+* ``ExactSensing``: eqs. (3)-(5) at the true poses with the true camera (its alpha_x and principal
+  point offset), plus optional Gaussian noise on each epipole.
+* ``PointsSensing``: the paper's simulation. Fixed 3D points are projected by the true pinhole
+  camera, with Gaussian noise of ``noise_px`` on every image point; points behind the camera or
+  outside the image are dropped; F by the 8-point algorithm; epipoles from F.
+
+The rendered kind (MuJoCo images through the vision pipeline) lives in ``epivs_mj.rendered``.
+All epipoles are x-coordinates in pixels relative to the image centre (the controller's belief of
+the principal point).
+"""
+
+from __future__ import annotations
+
+import math
+import time
+from typing import NamedTuple, Protocol
+
+import numpy as np
+
+from .fundamental import INVALID, PairEstimate, pair_epipoles
+from .geometry import TARGET, Camera, Pose, epipole
+
+NAN = math.nan
+
+
+def paper_points() -> np.ndarray:
+    """The 3D points of the paper's ideal simulation (N = 1100, world frame x, y down, z; m).
+
+    Two fronto-parallel grids beyond the target, 4 m apart in depth so the set is far from planar:
+    z = 5 m, x in [-6, 6] every 0.25 m, y in [-1.5, 1.5] every 0.3 m (539 points) and z = 9 m,
+    x in [-10, 10] every 0.4 m, y in [-2.5, 2.5] every 0.5 m (561 points). Both planes stay in view
+    from the target with focal lengths up to 10 mm, from (2, -7, 30 deg) and from (-6, -16, -10 deg).
+    Columns are offset by a few cm so that no point lies in the plane x = 0.
+    """
+    planes = []
+    for z, xs, ys in ((5.0, np.arange(-6.0, 6.01, 0.25), np.arange(-1.5, 1.51, 0.3)),
+                      (9.0, np.arange(-10.0, 10.01, 0.4), np.arange(-2.5, 2.51, 0.5))):
+        gx, gy = np.meshgrid(xs + 0.03, ys + 0.02)
+        planes.append(np.column_stack((gx.ravel(), gy.ravel(), np.full(gx.size, z))))
+    return np.vstack(planes)
+
+
+class Reading(NamedTuple):
+    """What one control period measured (pixels; NaN where not measured) and what it cost (ms)."""
+
+    e23: float = NAN
+    e32: float = NAN
+    e12: float = NAN
+    e21: float = NAN
+    e22ar: float = NAN
+    e2ar2: float = NAN
+    n12: int = 0
+    n23: int = 0
+    n22ar: int = 0
+    inliers12: int = 0
+    inliers23: int = 0
+    inliers22ar: int = 0
+    render_ms: float = 0.0
+    track_ms: float = 0.0
+    estimate_ms: float = 0.0
+    problem: str = ""
+
+
+class SensingFailure(RuntimeError):
+    """A sensing problem that ends the run; ``reason`` is the run's ``stop_reason``."""
+
+    def __init__(self, reason: str, message: str):
+        super().__init__(message)
+        self.reason = reason
+
+
+class Sensing(Protocol):
+    """Measures epipoles among I1 (start), I2 (current), I3 (target) and I2ar (aligned)."""
+
+    def start(self, c1: Pose) -> tuple[float, float]:
+        """Take I3 at the target and I1 at ``c1``; return the constant epipoles (e13, e31)."""
+
+    def measure(self, c2: Pose) -> Reading:
+        """Take I2 at the current pose ``c2`` (true pose; ideal kinds only) and measure."""
+
+    def store_aligned(self) -> None:
+        """Keep the last current image as I2ar (end of step 1, eq. 22)."""
+
+
+class ExactSensing:
+    """Eqs. (3)-(5) at the true poses: alpha of the true camera, its principal point offset."""
+
+    def __init__(self, camera: Camera, noise_px: float = 0.0, rng: np.random.Generator | None = None):
+        self.alpha = camera.alpha
+        self.x0 = camera.principal_px[0]
+        self.noise = noise_px
+        self.rng = rng or np.random.default_rng(0)
+        self._c1 = self._c2 = self._ar = None
+
+    def _e(self, a: Pose, b: Pose) -> float:
+        e = epipole(a, b, self.alpha) + self.x0
+        if self.noise > 0.0:
+            e += self.noise * float(self.rng.standard_normal())
+        return e if math.isfinite(e) else NAN
+
+    def start(self, c1: Pose) -> tuple[float, float]:
+        self._c1, self._ar = c1, None
+        return self._e(c1, TARGET), self._e(TARGET, c1)
+
+    def measure(self, c2: Pose) -> Reading:
+        self._c2 = c2
+        c1, ar = self._c1, self._ar
+        moved = math.hypot(c2.x - c1.x, c2.z - c1.z) > 1e-9
+        at_target = math.hypot(c2.x, c2.z) <= 1e-9
+        r = Reading(
+            e23=NAN if at_target else self._e(c2, TARGET),
+            e32=NAN if at_target else self._e(TARGET, c2),
+            e12=self._e(c1, c2) if moved else NAN,
+            e21=self._e(c2, c1) if moved else NAN,
+        )
+        if ar is not None and math.hypot(c2.x - ar.x, c2.z - ar.z) > 1e-9:
+            r = r._replace(e22ar=self._e(c2, ar), e2ar2=self._e(ar, c2))
+        return r
+
+    def store_aligned(self) -> None:
+        self._ar = self._c2
+
+
+class PointsSensing:
+    """The paper's simulation: noisy pinhole projections of fixed 3D points, 8-point F, epipoles.
+
+    Args:
+        camera: the true camera (focal, pixel size, principal point offset, image size).
+        points: (N, 3) world points (x, y down, z) in the target frame.
+        noise_px: std of the Gaussian noise added to every image point (px).
+        method: "8point" (the paper's), "ransac" or "lmeds".
+    """
+
+    def __init__(self, camera: Camera, points: np.ndarray, noise_px: float = 0.0,
+                 rng: np.random.Generator | None = None, method: str = "8point",
+                 min_points: int = 8):
+        self.camera = camera
+        self.points = np.asarray(points, dtype=float)
+        self.noise = noise_px
+        self.rng = rng or np.random.default_rng(0)
+        self.method = method
+        self.min_points = max(8, min_points)
+        self._i1 = self._i3 = self._i2 = self._ar = None
+
+    def image(self, pose: Pose) -> tuple[np.ndarray, np.ndarray]:
+        """Noisy image points (N, 2) and their visibility mask at ``pose``."""
+        uv, vis = self.camera.project(pose, self.points)
+        if self.noise > 0.0:
+            uv = uv + self.noise * self.rng.standard_normal(uv.shape)
+        return uv, vis
+
+    def _pair(self, a: tuple[np.ndarray, np.ndarray], b: tuple[np.ndarray, np.ndarray]) -> PairEstimate:
+        both = a[1] & b[1]
+        if both.sum() < self.min_points:
+            return PairEstimate(NAN, NAN, int(both.sum()), 0, False, "too few correspondences")
+        return pair_epipoles(a[0][both], b[0][both], self.method)
+
+    def start(self, c1: Pose) -> tuple[float, float]:
+        self._i3 = self.image(TARGET)
+        self._i1 = self.image(c1)
+        self._ar = None
+        if self._i3[1].sum() < self.min_points:
+            raise SensingFailure("too_few_features", "the target image sees too few points")
+        if self._i1[1].sum() < self.min_points:
+            raise SensingFailure("too_few_features", "the initial image sees too few points")
+        p13 = self._pair(self._i1, self._i3)
+        if not p13.valid:
+            raise SensingFailure("degenerate_geometry", f"I1-I3: {p13.reason}")
+        return p13.e_ab, p13.e_ba
+
+    def measure(self, c2: Pose) -> Reading:
+        t0 = time.perf_counter()
+        self._i2 = self.image(c2)
+        t1 = time.perf_counter()
+        p23 = self._pair(self._i2, self._i3)
+        p12 = self._pair(self._i1, self._i2)
+        par = self._pair(self._i2, self._ar) if self._ar is not None else INVALID
+        t2 = time.perf_counter()
+        problem = "" if p23.valid else f"I2-I3: {p23.reason}"
+        return Reading(
+            e23=p23.e_ab, e32=p23.e_ba, e12=p12.e_ab, e21=p12.e_ba, e22ar=par.e_ab, e2ar2=par.e_ba,
+            n12=p12.n, n23=p23.n, n22ar=par.n,
+            inliers12=p12.inliers, inliers23=p23.inliers, inliers22ar=par.inliers,
+            render_ms=(t1 - t0) * 1e3, estimate_ms=(t2 - t1) * 1e3, problem=problem,
+        )
+
+    def store_aligned(self) -> None:
+        self._ar = self._i2
