@@ -1,0 +1,55 @@
+"""The MuJoCo plant: the P3-DX of ``models/p3dx`` (wheels, velocity servos, contacts).
+
+Satisfies ``plant.Plant``; all MuJoCo access goes through ``world.World``. Rendering is lazy:
+a plant that never calls ``render`` never opens a GL context.
+"""
+
+from __future__ import annotations
+
+import numpy as np
+
+from .geometry import Camera, Pose
+from .world import World
+
+
+class MujocoPlant:
+    """Differential-drive robot in MuJoCo; ``pose`` is the true onboard camera pose (eq. 2)."""
+
+    def __init__(self, camera: Camera, *, timestep: float = 0.002,
+                 wheel_friction_scale: float = 1.0):
+        self.camera = camera
+        self.world = World(camera, timestep=timestep, wheel_friction_scale=wheel_friction_scale)
+        self.timestep = self.world.timestep
+        self._renderer = None
+
+    def reset(self, pose: Pose) -> None:
+        self.world.set_pose(pose)
+
+    def set_command(self, v: float, w: float) -> None:
+        self.world.set_command(v, w)
+
+    def step(self, n: int) -> None:
+        self.world.step(n)
+
+    def pose(self) -> Pose:
+        return self.world.camera_pose()
+
+    def wheel_speeds(self) -> tuple[float, float, float, float]:
+        return self.world.wheel_speeds()
+
+    def warning(self) -> str | None:
+        names = self.world.warnings()
+        return ",".join(names) if names else None
+
+    def render(self, camera_name: str = "onboard") -> np.ndarray:
+        """uint8 RGB (H, W, 3) image of a named camera (onboard: the camera's own resolution)."""
+        if self._renderer is None:
+            from .rendering import Renderer
+
+            self._renderer = Renderer(self.world.model)
+        return self._renderer.render(self.world.data, camera_name)
+
+    def close(self) -> None:
+        if self._renderer is not None:
+            self._renderer.close()
+            self._renderer = None

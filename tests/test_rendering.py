@@ -1,0 +1,149 @@
+"""Rendered onboard camera vs the pinhole model of geometry.Camera, and pattern visibility."""
+
+from __future__ import annotations
+
+import math
+import time
+
+import numpy as np
+import pytest
+
+from epivs_mj import patterns
+from epivs_mj.geometry import Camera, Pose, world_to_camera
+
+cv2 = pytest.importorskip("cv2")
+
+
+def workspace_poses() -> list[Pose]:
+    """Corners and edges of the workspace, headings up to 20 deg off the bearing to the target,
+    and poses along straight paths from them to the target."""
+    out = []
+    for x in (-1.5, -0.25, 0.25, 1.5):
+        for z in (-4.0, -2.5, -1.2):
+            bearing = math.atan2(x, -z)
+            for d in (-20.0, 0.0, 20.0):
+                p0 = Pose(x, z, bearing + math.radians(d))
+                out += [Pose(x * (1 - t), z * (1 - t), p0.phi * (1 - t))
+                        for t in np.linspace(0.0, 1.0, 6)]
+    out += [Pose(dx, dz, math.radians(a)) for dx in (-0.1, 0.1) for dz in (-0.3, 0.0)
+            for a in (-15.0, 15.0)]
+    return out
+
+
+def test_corners_visible_everywhere_in_workspace():
+    cam = Camera()
+    counts = [int(patterns.visible_corners(cam, p).sum()) for p in workspace_poses()]
+    assert min(counts) >= 200, min(counts)
+
+
+@pytest.fixture(scope="module")
+def render_backend() -> str:
+    from epivs_mj.rendering import RenderBackendError, select_backend
+
+    try:
+        return select_backend()
+    except RenderBackendError as exc:  # pragma: no cover - depends on the machine
+        pytest.skip(str(exc))
+
+
+CAMERAS = [Camera(), Camera(principal_px=(20.0, -12.0)), Camera(focal_mm=8.0)]
+POSES = [Pose(0.0, 0.0, 0.0), Pose(0.8, -2.5, math.radians(25.0)),
+         Pose(-1.5, -1.2, math.radians(-60.0)), Pose(1.5, -4.0, math.radians(5.0))]
+
+
+def _refine(gray: np.ndarray, pts: np.ndarray) -> np.ndarray:
+    crit = (cv2.TERM_CRITERIA_EPS + cv2.TERM_CRITERIA_MAX_ITER, 50, 1e-3)
+    return cv2.cornerSubPix(gray, pts.astype(np.float32).reshape(-1, 1, 2), (4, 4), (-1, -1),
+                            crit).reshape(-1, 2)
+
+
+@pytest.mark.parametrize("cam", CAMERAS, ids=["nominal", "principal", "f8mm"])
+def test_rendered_corners_match_pinhole(render_backend: str, cam: Camera):
+    from epivs_mj.plant_mujoco import MujocoPlant
+    from epivs_mj.rendering import to_gray
+
+    plant = MujocoPlant(cam)
+    centre = np.array([(cam.width - 1) / 2.0, (cam.height - 1) / 2.0])
+    worst = 0.0
+    for pose in POSES:
+        plant.reset(pose)
+        img = plant.render()
+        assert img.shape == (cam.height, cam.width, 3) and img.dtype == np.uint8
+        gray = to_gray(img)
+        p = plant.pose()
+        vis = patterns.visible_corners(cam, p, margin_px=12.0)
+        assert vis.sum() >= 150
+        uv, _ = cam.project(p, patterns.pattern_corners()[vis])
+        truth = uv + centre  # OpenCV pixel coordinates (pixel centres on integers)
+        pc = world_to_camera(p, patterns.pattern_corners()[vis])
+        h = (cam.K_opencv @ pc.T).T
+        np.testing.assert_allclose(truth, h[:, :2] / h[:, 2:], atol=1e-9)
+        err = np.linalg.norm(_refine(gray, truth) - truth, axis=1)
+        worst = max(worst, float(err.max()))
+        assert np.median(err) < 0.2
+    plant.close()
+    assert worst < 0.5, worst
+
+
+def _classify(samples: np.ndarray) -> np.ndarray:
+    """Nearest palette index of RGB samples (N, 3) in [0, 1], up to a gain in [0.5, 1.2]."""
+    pal = patterns.PALETTE
+    res = np.empty((len(samples), len(pal)))
+    for k, c in enumerate(pal):
+        cc = float(c @ c)
+        g = np.clip(samples @ c / cc, 0.5, 1.2) if cc > 0 else np.zeros(len(samples))
+        res[:, k] = np.linalg.norm(samples - g[:, None] * c, axis=1)
+    return np.argmin(res, axis=1)
+
+
+def test_square_colours_recoverable(render_backend: str):
+    """The coding survives rendering: square centres classify to the colours of patterns.py."""
+    from epivs_mj.plant_mujoco import MujocoPlant
+
+    cam = Camera()
+    plant = MujocoPlant(cam)
+    centre = np.array([(cam.width - 1) / 2.0, (cam.height - 1) / 2.0])
+    for pose in POSES:
+        plant.reset(pose)
+        img = plant.render() / 255.0
+        p = plant.pose()
+        for k, b in enumerate(patterns.BOARDS):
+            rr, cc = np.mgrid[0 : b.rows, 0 : b.cols]
+            pts = np.array([b.point(r + 0.5, c + 0.5) for r, c in zip(rr.ravel(), cc.ravel(),
+                                                                       strict=True)])
+            uv, vis = cam.project(p, pts)
+            if np.dot(np.array([p.x, 0, p.z]) - b.centre, b.normal) <= 0 or vis.sum() < 20:
+                continue
+            px = np.rint(uv[vis] + centre).astype(int)
+            got = _classify(img[px[:, 1], px[:, 0]])
+            want = patterns.square_colours(k).ravel()[vis]
+            assert np.mean(got == want) > 0.98, (pose, b.name, np.mean(got == want))
+    plant.close()
+
+
+def test_render_cost_and_gray(render_backend: str):
+    from epivs_mj.plant_mujoco import MujocoPlant
+    from epivs_mj.rendering import to_gray
+
+    plant = MujocoPlant(Camera())
+    plant.reset(Pose(0.5, -2.0, 0.2))
+    plant.render()
+    ts = []
+    for _ in range(30):
+        plant.step(50)
+        t0 = time.perf_counter()
+        img = plant.render()
+        ts.append(time.perf_counter() - t0)
+    print(f"onboard 640x480: {1e3 * np.median(ts):.1f} ms per frame ({render_backend})")
+    assert np.median(ts) < 0.1
+    g = to_gray(img)
+    assert g.shape == (480, 640) and g.dtype == np.uint8
+    over = plant.render("overview")
+    assert over.ndim == 3 and over.std() > 0
+    plant.close()
+
+
+def test_backend_error_is_named():
+    from epivs_mj.rendering import RenderBackendError
+
+    assert issubclass(RenderBackendError, RuntimeError)
