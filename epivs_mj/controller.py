@@ -57,6 +57,7 @@ class Gains:
     v_max: float = 1.2
     w_max: float = math.radians(300.0)
     escape_band: float = 3.0
+    escape_ratio: float = 0.0
     boundary_px: float = 0.0
     aligned_tol_px: float = 1.0
     final_heading: str = "e21"
@@ -108,17 +109,20 @@ def references(t: float, e23_start: float, e32_0: float, T: float) -> tuple[floa
 
 
 def e23_reference_start(e23_0: float, e32_0: float, alpha_e: float, T_h: float,
-                        escape_band: float) -> float:
+                        escape_band: float, escape_ratio: float = 0.0) -> float:
     """Initial value of the e23 reference.
 
     The paper's (18) starts at sigma e23(0) with sigma = -sign(e23(0) e32(0)), i.e. at
     -sign(e32(0)) |e23(0)|: on the side opposite to e32 (direct motion, Fig. 4a). Near the
     singularity (|e23(0)| small) that reference never leaves the |phi2 - psi2| < T_h band, where the
     robot can only move along the line to the target and the lateral error is never corrected; so
-    the magnitude is raised to at least alpha_e tan(escape_band T_h). escape_band = 0 gives (18).
+    the magnitude is raised to at least alpha_e tan(escape_band T_h), and to ``escape_ratio`` |e32(0)|:
+    under (18) the depth shrinks as c(t)^(psi2 / (phi2 - psi2)), so a small initial phi2 - psi2
+    against psi2 brings the robot to the target long before T, where the epipoles are 0/0.
+    escape_band = escape_ratio = 0 gives (18) as printed.
     """
     side = -1.0 if e32_0 > 0.0 else 1.0
-    floor = alpha_e * math.tan(min(escape_band * T_h, 1.2))
+    floor = max(alpha_e * math.tan(min(escape_band * T_h, 1.2)), escape_ratio * abs(e32_0))
     return side * max(abs(e23_0), floor)
 
 
@@ -159,7 +163,8 @@ class EpipolarSMC:
                 "target's optical axis, depth is not observable from the epipoles")
         self._e13, self._e31 = e13, e31
         self._e32_0 = e32_0
-        self._e23_start = e23_reference_start(e23_0, e32_0, g.alpha_e, g.T_h, g.escape_band)
+        self._e23_start = e23_reference_start(e23_0, e32_0, g.alpha_e, g.T_h, g.escape_band,
+                                              g.escape_ratio)
         self.step = 1
         self._xi0 = 0.0
         self._t_prev = 0.0

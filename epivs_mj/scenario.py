@@ -97,6 +97,8 @@ class ControllerSpec:
     w_max_deg: float = _f(300.0, "saturation of |w| (deg/s), curvature kept", gt=0.0)
     escape_band: float = _f(3.0, "start the e23 reference at least this many T_h off the singularity, "
                             "on the side opposite to e32 (0 = the paper's (18) as printed)", ge=0.0)
+    escape_ratio: float = _f(0.0, "start the e23 reference at least this fraction of |e32(0)| off the "
+                             "singularity (keeps depth for step 2; 0 = off)", ge=0.0)
     boundary_px: float = _f(0.0, "boundary layer of every sign() (px); 0 = the paper's pure sign",
                             ge=0.0)
     final_heading: str = _f("e21", "step 2 rotational feedback after e23: e22ar (the paper's I2ar, "
