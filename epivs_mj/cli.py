@@ -13,7 +13,7 @@ import sys
 import time
 from pathlib import Path
 
-from .scenario import ScenarioError, check_runnable, load
+from .scenario import ScenarioError, check_runnable, keys_markdown, load
 
 EXIT_CONVERGED, EXIT_NOT_CONVERGED, EXIT_BAD_INPUT = 0, 1, 2
 
@@ -77,6 +77,10 @@ def cmd_run(args: argparse.Namespace) -> int:
         metrics = run(scn, out, should_stop=sig, progress=progress)
     if bar is not None:
         bar.close()
+    if not args.no_plots and metrics["steps"] > 0:
+        from .plots import make_plots
+
+        make_plots(out, tuple(args.plot_format or ["png"]))
     if metrics["stop_reason"] in ("too_few_features", "aligned_start") and metrics["steps"] == 0:
         print(f"epivs-mj: error: {args.scenario}: {metrics['message']}", file=sys.stderr)
         return EXIT_BAD_INPUT
@@ -90,6 +94,17 @@ def cmd_run(args: argparse.Namespace) -> int:
     if sig.signum is not None:
         return 128 + sig.signum
     return EXIT_CONVERGED if metrics["converged"] else EXIT_NOT_CONVERGED
+
+
+def cmd_plot(args: argparse.Namespace) -> int:
+    run_dir = Path(args.run_dir)
+    if not (run_dir / "log.csv").is_file():
+        raise BadInput(f"{run_dir}: no log.csv in this folder")
+    from .plots import make_plots
+
+    files = make_plots(run_dir, tuple(args.plot_format or ["png"]))
+    print(f"{len(files)} plots in {run_dir / 'plots'}")
+    return 0
 
 
 def cmd_check(args: argparse.Namespace) -> int:
@@ -109,7 +124,18 @@ def build_parser() -> argparse.ArgumentParser:
     r.add_argument("--set", action="append", default=[], metavar="KEY=VALUE",
                    help="override a dotted key, e.g. --set camera.noise_px=0.5")
     r.add_argument("--quiet", action="store_true", help="no progress bar or summary line")
+    r.add_argument("--no-plots", action="store_true", help="do not write plots/ at the end")
+    r.add_argument("--plot-format", action="append", default=None, choices=("png", "svg", "pdf"),
+                   help="plot file format (repeatable; default png)")
     r.set_defaults(func=cmd_run)
+
+    pl = sub.add_parser("plot", help="rebuild a run's plots/ from its log.csv")
+    pl.add_argument("run_dir")
+    pl.add_argument("--plot-format", action="append", default=None, choices=("png", "svg", "pdf"))
+    pl.set_defaults(func=cmd_plot)
+
+    k = sub.add_parser("keys", help="print the table of every scenario key (markdown)")
+    k.set_defaults(func=lambda args: print(keys_markdown(), end="") or 0)
 
     c = sub.add_parser("check", help="validate a scenario file")
     c.add_argument("scenario")

@@ -99,6 +99,10 @@ class ControllerSpec:
                             "on the side opposite to e32 (0 = the paper's (18) as printed)", ge=0.0)
     escape_ratio: float = _f(0.0, "start the e23 reference at least this fraction of |e32(0)| off the "
                              "singularity (keeps depth for step 2; 0 = off)", ge=0.0)
+    distances: str = _f("constant", "d23_e, d12_e in the law: constant (the paper) or triangle (d23_m "
+                        "is the believed initial distance |C1 C3|, scaled along the way by the ratios of "
+                        "the triangle C1 C2 C3 that the epipoles give, law of sines)",
+                        choices=("constant", "triangle"))
     boundary_px: float = _f(0.0, "boundary layer of every sign() (px); 0 = the paper's pure sign",
                             ge=0.0)
     final_heading: str = _f("e21", "step 2 rotational feedback after e23: e22ar (the paper's I2ar, "
@@ -354,3 +358,15 @@ def schema_rows() -> list[tuple[str, str, Any, str]]:
 
     walk(Scenario, "")
     return rows
+
+
+def keys_markdown() -> str:
+    """The table of every scenario key for docs/scenarios.md (``epivs-mj keys`` prints it)."""
+    lines = ["| key | type | default | meaning |", "|---|---|---|---|"]
+    for key, typ, default, doc in schema_rows():
+        if isinstance(default, str):
+            default = f'"{default}"'
+        elif isinstance(default, tuple):
+            default = list(default)
+        lines.append(f"| `{key}` | {typ} | `{default}` | {doc.replace('|', '&#124;')} |")
+    return "\n".join(lines) + "\n"
