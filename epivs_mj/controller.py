@@ -58,6 +58,8 @@ class Gains:
     w_max: float = math.radians(300.0)
     escape_band: float = 3.0
     escape_ratio: float = 0.0
+    distances: str = "constant"
+    d_min: float = 0.05
     boundary_px: float = 0.0
     aligned_tol_px: float = 1.0
     final_heading: str = "e21"
@@ -93,7 +95,7 @@ def sat_sign(x: float, width: float) -> float:
     """sign(x), or the saturation x / width clipped to [-1, 1] when ``width`` > 0."""
     if width > 0.0:
         return max(-1.0, min(1.0, x / width))
-    return (x > 0.0) - (x < 0.0)
+    return 1.0 if x > 0.0 else (-1.0 if x < 0.0 else 0.0)
 
 
 def references(t: float, e23_start: float, e32_0: float, T: float) -> tuple[float, float, float, float]:
@@ -126,6 +128,25 @@ def e23_reference_start(e23_0: float, e32_0: float, alpha_e: float, T_h: float,
     return side * max(abs(e23_0), floor)
 
 
+def triangle_ratios(e13: float, e31: float, e12: float, e32: float, alpha: float,
+                    min_sin: float = 0.02) -> tuple[float, float] | None:
+    """(d23 / d13, d12 / d13) from the triangle C1 C2 C3 seen in the epipoles (law of sines).
+
+    Interior angles: at C3 between the rays to C1 and C2, A3 = |atan(e31/a) - atan(e32/a)|; at C1
+    between C3 and C2, A1 = |atan(e13/a) - atan(e12/a)|; A2 = pi - A1 - A3. Then
+    d23 = d13 sin(A1) / sin(A2) and d12 = d13 sin(A3) / sin(A2). None when the triangle is nearly
+    collinear (sin A2 < ``min_sin``, e.g. at the start) or an epipole is missing.
+    """
+    if not all(math.isfinite(e) for e in (e13, e31, e12, e32)):
+        return None
+    a3 = abs(math.atan(e31 / alpha) - math.atan(e32 / alpha))
+    a1 = abs(math.atan(e13 / alpha) - math.atan(e12 / alpha))
+    s2 = math.sin(a1 + a3)  # sin(A2) = sin(pi - A1 - A3)
+    if s2 < min_sin:
+        return None
+    return math.sin(a1) / s2, math.sin(a3) / s2
+
+
 def saturate(v: float, w: float, v_max: float, w_max: float) -> tuple[float, float]:
     """Scale (v, w) together so |v| <= v_max and |w| <= w_max, keeping the curvature w / v."""
     r = max(1.0, abs(v) / v_max, abs(w) / w_max)
@@ -144,6 +165,7 @@ class EpipolarSMC:
         self._t_prev = 0.0
         self._use_ar = False
         self._last = Command(0.0, 0.0, 0.0, 0.0, 1, "hold", 0.0, 0.0)
+        self._d_last = (gains.d23_e, gains.d12_e)
 
     # -- set-up ----------------------------------------------------------------------------------
 
@@ -169,6 +191,7 @@ class EpipolarSMC:
         self._xi0 = 0.0
         self._t_prev = 0.0
         self._use_ar = False
+        self._d_last = (g.d23_e, g.d12_e)
 
     # -- one period ------------------------------------------------------------------------------
 
@@ -199,11 +222,11 @@ class EpipolarSMC:
         s_c = m.e23 - e23d
         s_t = m.e32 - e32d
         a, psi2 = math.atan(m.e23 / g.alpha_e), -math.atan(m.e32 / g.alpha_e)  # phi2-psi2, psi2
-        d23 = -g.d23_e  # signed: the robot is behind the target
+        d23 = -self._distances(m)[0]  # signed: the robot is behind the target
         if abs(a) < g.T_h:
             # Bounded law (16); b from the first row of (11) with the signed d23: -sign(d23) sin(a).
             b = math.sin(a) if d23 < 0.0 else -math.sin(a)
-            v = -g.k_v * sat_sign(s_t, g.boundary_px) * ((b > 0.0) - (b < 0.0))
+            v = -g.k_v * sat_sign(s_t, g.boundary_px) * sat_sign(b, 0.0)
             w = -g.k_w * sat_sign(s_c, g.boundary_px)
             return v, w, "bounded", e23d, e32d
         # Decoupling-based law (15) = (13) + (14) through M_e^-1 of (11).
@@ -213,6 +236,17 @@ class EpipolarSMC:
         v = -d23 * c2sq / (g.alpha_e * math.sin(a)) * u_t
         w = (c1sq * u_c - c2sq * u_t) / g.alpha_e
         return v, w, "decoupling", e23d, e32d
+
+    def _distances(self, m: Measured) -> tuple[float, float]:
+        """|d23_e|, |d12_e|: the constant beliefs, or with ``distances = "triangle"`` the belief
+        ``d23_e`` of the initial distance |C1 C3| scaled by the triangle's ratios (law of sines)."""
+        g = self.g
+        if g.distances == "triangle":
+            r = triangle_ratios(self._e13, self._e31, m.e12, m.e32, g.alpha_e)
+            if r is not None:
+                self._d_last = (max(g.d23_e * r[0], g.d_min), max(g.d23_e * r[1], g.d_min))
+            return self._d_last  # the initial belief until the triangle opens
+        return g.d23_e, g.d12_e
 
     def _enter_step2(self, t: float, m: Measured) -> Command:
         """End of step 1: ask for the aligned image I2ar, start the integral surface (20) at s = 0."""
@@ -245,7 +279,7 @@ class EpipolarSMC:
         s = g.k0 * self._xi0 + xi12
         a1 = math.atan(m.e12 / g.alpha_e)  # phi1 - psi12
         a2 = math.atan(m.e21 / g.alpha_e)  # phi2 - psi12
-        d12 = -g.d12_e  # signed: C1 is behind C2
+        d12 = -self._distances(m)[1]  # signed: C1 is behind C2
         v = d12 * math.cos(a1) ** 2 / (g.alpha_e * math.sin(a2)) * (
             -g.k0 * xi12 - g.k1 * sat_sign(s, g.boundary_px))
         if not self._use_ar:

@@ -188,8 +188,13 @@ class World:
         return float(np.min(np.abs(self.model.actuator_ctrlrange[[a.id for a in self._actuators]])))
 
     def step(self, n: int = 1) -> None:
-        """Advance ``n`` physics steps under the held controls."""
+        """Advance ``n`` physics steps under the held controls.
+
+        ``mj_step`` leaves positions (xpos, cam_xpos) computed before its last integration, one step
+        stale; ``mj_forward`` brings them to the new state so poses and renders are current.
+        """
         mujoco.mj_step(self.model, self.data, nstep=int(n))
+        mujoco.mj_forward(self.model, self.data)
 
     def warnings(self) -> list[str]:
         """Names of the MuJoCo warnings that fired since the last ``set_pose`` (e.g. 'BADQACC')."""

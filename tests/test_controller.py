@@ -153,3 +153,21 @@ def test_missing_measurement_holds_the_last_command():
     first = ctl(0.0, c.Measured(100.0, -200.0, math.nan, math.nan))
     held = ctl(0.1, c.Measured(math.nan, -200.0, math.nan, math.nan))
     assert held.mode == "hold" and (held.v, held.w) == (first.v, first.w)
+
+
+@pytest.mark.parametrize("c1,c2", [(Pose(2.0, -7.0, 0.5), Pose(0.4, -3.0, 0.2)),
+                                   (Pose(-1.0, -3.0, -0.2), Pose(-0.1, -0.5, 0.05)),
+                                   (Pose(0.6, -2.5, 0.3), Pose(0.02, -0.2, 0.01))])
+def test_triangle_ratios_give_the_true_distance_ratios(c1, c2):
+    """Law of sines on the triangle C1 C2 C3 from the epipoles alone (distances = "triangle")."""
+    r = c.triangle_ratios(epipole(c1, TARGET, ALPHA), epipole(TARGET, c1, ALPHA),
+                          epipole(c1, c2, ALPHA), epipole(TARGET, c2, ALPHA), ALPHA)
+    d13 = math.hypot(c1.x, c1.z)
+    assert r[0] == pytest.approx(math.hypot(c2.x, c2.z) / d13, rel=1e-9)
+    assert r[1] == pytest.approx(math.hypot(c1.x - c2.x, c1.z - c2.z) / d13, rel=1e-9)
+
+
+def test_triangle_ratios_refuse_a_collinear_triangle():
+    c1 = Pose(1.0, -3.0, 0.3)
+    assert c.triangle_ratios(epipole(c1, TARGET, ALPHA), epipole(TARGET, c1, ALPHA), math.nan,
+                             epipole(TARGET, c1, ALPHA), ALPHA) is None
