@@ -1,0 +1,170 @@
+"""Rendered sensing: MuJoCo onboard images through the vision pipeline to measured epipoles.
+
+``RenderedSensing`` implements ``sensing.Sensing`` for ``sensing = "rendered"`` on the mujoco
+plant. Only images are used: the true pose handed to ``measure`` is ignored.
+
+* start: render I3 at the target (the robot is moved there, then reset at C1, so the plant is
+  exactly as after a fresh reset at C1), render I1; detect and identify the corners of both; e13,
+  e31 from the I1-I3 pair, matched by corner identity (``vision.identify``).
+* measure: render I2, track the corners from the previous frame (``vision.Tracker``: Lucas-Kanade,
+  forward-backward check, re-detection and re-identification of lost corners); pairs by identity
+  I2-I3 (e23, e32), I1-I2 (e12, e21) and, after ``store_aligned``, I2-I2ar (e22ar, e2ar2).
+* ``camera.noise_px`` adds Gaussian noise to the corner positions fed to F (each image's points are
+  drawn once: I1, I3 and I2ar when stored, I2 every period), not to the tracker's state.
+
+Guards: a pair with fewer than ``vision.min_corners`` correspondences, a degenerate or invalid F,
+or an epipole that jumps more than ``vision.max_jump_px`` from the pair's previous estimate (valid
+F, accepted or not, so that one outlier costs at most two periods) gives NaN epipoles for that pair
+and a short ``Reading.problem``; the controller holds its command on NaN. Fewer than
+``min_corners`` tracked corners in the current image raise ``SensingFailure("lost_features")``.
+"""
+
+from __future__ import annotations
+
+import math
+import time
+
+import cv2
+import numpy as np
+
+from .fundamental import PLANAR_RMS_PX, PairEstimate, pair_epipoles
+from .geometry import TARGET, Pose
+from .scenario import Scenario
+from .sensing import Reading, SensingFailure
+from .vision import Tracker, VisionParams, centred, detect_identified
+
+NAN = math.nan
+
+# One OpenCV thread: identical numbers run to run, and no contention with the renderer on 2 cores.
+cv2.setNumThreads(1)
+
+
+def params_of(scn: Scenario) -> VisionParams:
+    """Corner pipeline settings from the scenario's ``[vision]``."""
+    v = scn.vision
+    return VisionParams(lk_window_px=v.lk_window_px, lk_levels=v.lk_levels, fb_max_px=v.fb_max_px)
+
+
+class RenderedSensing:
+    """Epipoles from rendered onboard images of the MuJoCo plant (``plant.render("onboard")``).
+
+    Args:
+        scn: the scenario (``camera`` for image size and noise, ``vision`` for the pipeline).
+        plant: a ``MujocoPlant`` (``reset``, ``render``).
+        rng: the run's generator, for the image-point noise.
+    """
+
+    def __init__(self, scn: Scenario, plant, rng: np.random.Generator):
+        self.plant = plant
+        self.cam = scn.camera.camera
+        self.noise = scn.camera.noise_px
+        self.vision = scn.vision
+        self.rng = rng
+        self.prm = params_of(scn)
+        self.tracker = Tracker(self.prm)
+        self.min_n = max(8, scn.vision.min_corners)
+        # The planar / no-parallax guard must sit above the homography residual that the image
+        # noise alone leaves (about 2 noise_px RMS for noise in both images).
+        self.planar_px = max(PLANAR_RMS_PX, 2.5 * self.noise)
+        self._i1: dict[int, np.ndarray] = {}
+        self._i3: dict[int, np.ndarray] = {}
+        self._ar: dict[int, np.ndarray] | None = None
+        self._i2: dict[int, np.ndarray] = {}
+        self._last: dict[str, tuple[float, float]] = {}
+        self._first = False
+
+    # -- helpers -----------------------------------------------------------------------------
+
+    def _measured(self, pts: dict[int, np.ndarray]) -> dict[int, np.ndarray]:
+        """Centre-relative corner positions with the camera's Gaussian noise, {id: (2,)}."""
+        if not pts:
+            return {}
+        ids = list(pts)
+        p = centred(np.array([pts[i] for i in ids]), self.cam.width, self.cam.height)
+        if self.noise > 0.0:
+            p = p + self.noise * self.rng.standard_normal(p.shape)
+        return dict(zip(ids, p, strict=True))
+
+    def _pair(self, name: str, a: dict[int, np.ndarray], b: dict[int, np.ndarray]) -> PairEstimate:
+        """Epipoles (e_ab, e_ba) of two identified point sets, with the guards of the module."""
+        common = sorted(a.keys() & b.keys())
+        n = len(common)
+        if n < self.min_n:
+            return PairEstimate(NAN, NAN, n, 0, False, f"{n} correspondences < {self.min_n}")
+        pa = np.array([a[i] for i in common])
+        pb = np.array([b[i] for i in common])
+        est = pair_epipoles(pa, pb, self.vision.estimator, self.vision.ransac_px, self.planar_px)
+        if not est.valid:
+            return est
+        prev = self._last.get(name)
+        self._last[name] = (est.e_ab, est.e_ba)
+        lim = self.vision.max_jump_px
+        if prev is not None and max(abs(est.e_ab - prev[0]), abs(est.e_ba - prev[1])) > lim:
+            return est._replace(e_ab=NAN, e_ba=NAN, valid=False, reason=f"jump > {lim:g} px")
+        return est
+
+    def _render(self) -> np.ndarray:
+        return self.plant.render("onboard")
+
+    # -- the Sensing protocol ----------------------------------------------------------------
+
+    def start(self, c1: Pose) -> tuple[float, float]:
+        """Render I3 at the target and I1 at ``c1``; return (e13, e31) from the I1-I3 pair."""
+        self.plant.reset(TARGET)
+        i3 = detect_identified(self._render(), self.prm)
+        self.plant.reset(c1)  # exactly a fresh reset at C1: set_pose resets the whole state
+        self.tracker = Tracker(self.prm)
+        self.tracker.start(self._render())
+        self._last = {}
+        self._ar = None
+        self._first = True
+        for what, n in (("target image I3", len(i3)), ("initial image I1", len(self.tracker))):
+            if n < self.min_n:
+                raise SensingFailure(
+                    "too_few_features", f"the {what} has {n} identified corners, fewer than "
+                    f"vision.min_corners = {self.min_n}: the patterns are not in view")
+        self._i3 = self._measured(i3)
+        self._i1 = self._measured(self.tracker.positions())
+        p13 = self._pair("13", self._i1, self._i3)
+        if not p13.valid:
+            raise SensingFailure("degenerate_geometry", f"I1-I3 ({p13.n} correspondences): "
+                                 f"{p13.reason}")
+        return p13.e_ab, p13.e_ba
+
+    def measure(self, c2: Pose) -> Reading:
+        """Render I2 and measure; ``c2`` (the true pose) is not used."""
+        del c2
+        t0 = time.perf_counter()
+        img = self._render()
+        t1 = time.perf_counter()
+        self.tracker.update(img)
+        t2 = time.perf_counter()
+        if len(self.tracker) < self.min_n:
+            raise SensingFailure(
+                "lost_features", f"the current image tracks {len(self.tracker)} corners, fewer than "
+                f"vision.min_corners = {self.min_n}")
+        self._i2 = self._measured(self.tracker.positions())
+        p23 = self._pair("23", self._i2, self._i3)
+        p12 = self._pair("12", self._i1, self._i2)
+        par = self._pair("22ar", self._i2, self._ar) if self._ar is not None else None
+        t3 = time.perf_counter()
+        if self._first and not p23.valid:  # the controller cannot start from a NaN e23(0), e32(0)
+            raise SensingFailure("degenerate_geometry", f"I2-I3 at the start: {p23.reason}")
+        self._first = False
+        problems = [f"I2-I3: {p23.reason}" if not p23.valid else "",
+                    f"I1-I2: {p12.reason}" if not p12.valid else "",
+                    f"I2-I2ar: {par.reason}" if par is not None and not par.valid else ""]
+        r = Reading(
+            e23=p23.e_ab, e32=p23.e_ba, e12=p12.e_ab, e21=p12.e_ba,
+            n12=p12.n, n23=p23.n, inliers12=p12.inliers, inliers23=p23.inliers,
+            render_ms=(t1 - t0) * 1e3, track_ms=(t2 - t1) * 1e3, estimate_ms=(t3 - t2) * 1e3,
+            problem="; ".join(p for p in problems if p),
+        )
+        if par is not None:
+            r = r._replace(e22ar=par.e_ab, e2ar2=par.e_ba, n22ar=par.n, inliers22ar=par.inliers)
+        return r
+
+    def store_aligned(self) -> None:
+        """Keep the current image's (noisy) corners as I2ar (end of step 1, eq. 22)."""
+        self._ar = dict(self._i2)
+        self._last.pop("22ar", None)

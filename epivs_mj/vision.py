@@ -1,0 +1,261 @@
+"""The image pipeline of the rendered sensing: corners of the coded square patterns, their identity,
+and Lucas-Kanade tracking from frame to frame. OpenCV lives here (and in ``fundamental``).
+
+* ``detect_corners``: Shi-Tomasi corners (``goodFeaturesToTrack``) refined to sub-pixel accuracy
+  (``cornerSubPix``) on a grey image; the checkerboard saddles are strong responses.
+* ``identify``: each corner's code is the palette colours of its 4 neighbouring squares (see
+  ``patterns``), sampled at the square centres along the local grid directions (found from the
+  neighbouring corners) and looked up with ``patterns.corner_of_code``. Images are matched by these
+  identities, never by nearest neighbour.
+* ``Tracker``: id -> position, pyramidal Lucas-Kanade with a forward-backward check, sub-pixel
+  re-refinement, and re-detection / re-identification of lost corners every frame.
+
+Coordinates: OpenCV pixel coordinates (pixel centres on integers) inside this module; ``centred``
+converts them to pixels relative to the image centre ((W - 1) / 2, (H - 1) / 2), the coordinates of
+every F estimate (the controller assumes the principal point at the centre).
+"""
+
+from __future__ import annotations
+
+from dataclasses import dataclass
+
+import cv2
+import numpy as np
+from scipy.spatial import cKDTree
+
+from . import patterns
+
+#: Nearest neighbours searched for the grid steps (foreshortened rows put several row neighbours
+#: before the column neighbour).
+_NEIGHBOURS = 16
+
+#: A tracked corner and a fresh detection of the same id farther apart than this are different
+#: image points (px): the track slipped.
+_SAME_PX = 1.0
+
+#: Sub-pixel refinement stop criterion (iterations, px).
+_SUBPIX_CRIT = (cv2.TERM_CRITERIA_EPS + cv2.TERM_CRITERIA_MAX_ITER, 40, 1e-3)
+
+
+@dataclass(frozen=True)
+class VisionParams:
+    """Settings of the corner pipeline (pixels unless stated)."""
+
+    max_corners: int = 2000
+    quality: float = 0.02  # goodFeaturesToTrack quality level (fraction of the best response)
+    min_distance: float = 5.0
+    subpix_half: int = 5  # cornerSubPix half window, (2 h + 1)^2 px (5: 0.10 px median, 3: 0.12)
+    lk_window_px: int = 21
+    lk_levels: int = 3
+    fb_max_px: float = 0.5
+    colour_tol: float = 0.15  # largest RGB residual (in [0, 1]) of a square colour classification
+    min_gain: float = 0.5  # shading of the palette colours the classifier accepts (MuJoCo lighting)
+    max_gain: float = 1.2
+    max_gain_ratio: float = 1.15  # largest ratio of the gains of the 4 squares around one corner
+
+
+def gray(rgb: np.ndarray) -> np.ndarray:
+    """uint8 (H, W) grey image (ITU-R BT.601 luma) of a uint8 RGB (H, W, 3) image."""
+    return cv2.cvtColor(np.ascontiguousarray(rgb), cv2.COLOR_RGB2GRAY)
+
+
+def centred(pts: np.ndarray, width: int, height: int) -> np.ndarray:
+    """OpenCV pixel coordinates (N, 2) -> relative to the image centre ((W - 1) / 2, (H - 1) / 2)."""
+    return np.asarray(pts, dtype=float) - np.array([(width - 1) / 2.0, (height - 1) / 2.0])
+
+
+def refine(g: np.ndarray, pts: np.ndarray, half: int = 3) -> np.ndarray:
+    """Sub-pixel saddle positions (N, 2) float32 near ``pts`` in the grey image ``g``."""
+    if len(pts) == 0:
+        return np.empty((0, 2), np.float32)
+    p = np.ascontiguousarray(pts, dtype=np.float32).reshape(-1, 1, 2)
+    return cv2.cornerSubPix(g, p, (half, half), (-1, -1), _SUBPIX_CRIT).reshape(-1, 2)
+
+
+def detect_corners(g: np.ndarray, prm: VisionParams = VisionParams()) -> np.ndarray:
+    """Sub-pixel corners (N, 2) float32 (OpenCV pixel coordinates) of a grey image."""
+    c = cv2.goodFeaturesToTrack(g, prm.max_corners, prm.quality, prm.min_distance, blockSize=3)
+    if c is None:
+        return np.empty((0, 2), np.float32)
+    return refine(g, c.reshape(-1, 2), prm.subpix_half)
+
+
+def grid_vectors(pts: np.ndarray) -> tuple[np.ndarray, np.ndarray, np.ndarray]:
+    """Local image grid steps at each corner from its neighbours: (h, v, ok).
+
+    h (N, 2): one square along the row (pointing right, +x); v (N, 2): one square down the column
+    (+y). The camera is level (no pitch, no roll), so the boards' vertical edges are vertical in the
+    image: v is the nearest neighbour within ~14 deg of vertical, h the nearest within 45 deg of
+    horizontal (left or right neighbour, sign-corrected). ``ok`` is False where one is missing.
+    """
+    n = len(pts)
+    h = np.zeros((n, 2))
+    v = np.zeros((n, 2))
+    if n < 2:
+        return h, v, np.zeros(n, dtype=bool)
+    p = np.asarray(pts, dtype=float)
+    k = min(n, _NEIGHBOURS + 1)
+    dist, nb = cKDTree(p).query(p, k=k)
+    dist, nb = dist[:, 1:], nb[:, 1:]  # drop the point itself
+    d = p[nb] - p[:, None, :]  # (N, k - 1, 2): p_j - p_i
+    adx, ady = np.abs(d[..., 0]), np.abs(d[..., 1])
+    dv = np.where(adx < 0.25 * ady, dist, np.inf)
+    dh = np.where(ady < adx, dist, np.inf)
+    jv, jh = np.argmin(dv, axis=1), np.argmin(dh, axis=1)
+    rows = np.arange(n)
+    ok = np.isfinite(dv[rows, jv]) & np.isfinite(dh[rows, jh])
+    v = d[rows, jv] * np.sign(d[rows, jv, 1])[:, None]
+    h = d[rows, jh] * np.sign(d[rows, jh, 0])[:, None]
+    # A neighbour much farther than the other direction's is a diagonal or another board's corner.
+    lv, lh = np.hypot(v[:, 0], v[:, 1]), np.hypot(h[:, 0], h[:, 1])
+    ok &= (lh < 1.3 * lv) & (lh > 0.15 * lv)
+    return h, v, ok
+
+
+def classify(samples: np.ndarray,
+             prm: VisionParams = VisionParams()) -> tuple[np.ndarray, np.ndarray, np.ndarray]:
+    """Nearest palette colour of RGB samples (..., 3) in [0, 1], up to a shading gain.
+
+    Returns (index into ``patterns.PALETTE``, residual, gain), each of shape samples.shape[:-1].
+    The gain of a colour is the least-squares one, clipped to [min_gain, max_gain]; black (a zero
+    vector) has none (NaN) and matches only dark samples.
+    """
+    pal = patterns.PALETTE
+    s = np.asarray(samples, dtype=float)
+    res = np.empty(s.shape[:-1] + (len(pal),))
+    gains = np.full(s.shape[:-1] + (len(pal),), np.nan)
+    for k, c in enumerate(pal):
+        cc = float(c @ c)
+        g = np.clip(s @ c / cc, prm.min_gain, prm.max_gain) if cc > 0 else np.zeros(s.shape[:-1])
+        res[..., k] = np.linalg.norm(s - g[..., None] * c, axis=-1)
+        if cc > 0:
+            gains[..., k] = g
+    best = np.argmin(res, axis=-1)[..., None]
+    return (best[..., 0], np.take_along_axis(res, best, axis=-1)[..., 0],
+            np.take_along_axis(gains, best, axis=-1)[..., 0])
+
+
+def _sample(rgb: np.ndarray, q: np.ndarray) -> np.ndarray:
+    """RGB in [0, 1] (N, 3) at the nearest pixels of points q (N, 2); NaN outside the image."""
+    hgt, wid = rgb.shape[:2]
+    qi = np.rint(q).astype(int)
+    inside = (qi[:, 0] >= 0) & (qi[:, 0] < wid) & (qi[:, 1] >= 0) & (qi[:, 1] < hgt)
+    out = np.full((len(q), 3), np.nan)
+    out[inside] = rgb[qi[inside, 1], qi[inside, 0]] / 255.0
+    return out
+
+
+def identify(rgb: np.ndarray, pts: np.ndarray, prm: VisionParams = VisionParams()) -> np.ndarray:
+    """Identity of each corner (N,) int: its row in ``patterns.pattern_corners()``, or -1.
+
+    The 4 squares around a corner (top-left, top-right, bottom-left, bottom-right) are sampled at
+    their centres p +- h/2 +- v/2 (``grid_vectors``) and classified (``classify``); the diagonal
+    that is darker must hold dark-palette colours, the other light ones (checkerboard parity); the
+    4-tuple is looked up with ``patterns.corner_of_code``. Corners whose code is unknown, whose
+    colours fit badly, or whose identity is claimed by two corners are -1.
+    """
+    n = len(pts)
+    ids = np.full(n, -1, dtype=int)
+    if n == 0:
+        return ids
+    p = np.asarray(pts, dtype=float)
+    h, v, ok = grid_vectors(p)
+    offsets = ((-0.5, -0.5), (0.5, -0.5), (-0.5, 0.5), (0.5, 0.5))  # (h, v) of TL, TR, BL, BR
+    samples = np.stack([_sample(rgb, p + a * h + b * v) for a, b in offsets], axis=1)  # (N, 4, 3)
+    ok &= np.all(np.isfinite(samples), axis=(1, 2))
+    samples = np.nan_to_num(samples)
+    idx, res, gain = classify(samples, prm)
+    luma = samples @ np.array([0.299, 0.587, 0.114])
+    tl_dark = luma[:, 0] + luma[:, 3] < luma[:, 1] + luma[:, 2]
+    nd = len(patterns.DARK)
+    is_dark = idx < nd
+    parity = np.where(tl_dark[:, None], is_dark == np.array([1, 0, 0, 1], bool),
+                      is_dark == np.array([0, 1, 1, 0], bool))
+    ok &= np.all(parity, axis=1) & np.all(res < prm.colour_tol, axis=1)
+    # The 4 squares lie on one board under one light: their gains must agree (this rejects
+    # T-junctions with the grey frame, which is white at half the gain).
+    spread = np.fmax.reduce(gain, axis=1) / np.fmin.reduce(gain, axis=1)  # NaN-ignoring
+    ok &= spread < prm.max_gain_ratio
+    for i in np.flatnonzero(ok):
+        k = patterns.corner_of_code(tuple(idx[i]))
+        if k is not None:
+            ids[i] = k
+    uniq, counts = np.unique(ids[ids >= 0], return_counts=True)
+    ids[np.isin(ids, uniq[counts > 1])] = -1
+    return ids
+
+
+def detect_identified(rgb: np.ndarray, prm: VisionParams = VisionParams()) -> dict[int, np.ndarray]:
+    """Identified sub-pixel corners of one image: {corner id: (2,) OpenCV pixel position}."""
+    pts = detect_corners(gray(rgb), prm)
+    ids = identify(rgb, pts, prm)
+    return {int(i): pts[j].astype(float) for j, i in enumerate(ids) if i >= 0}
+
+
+class Tracker:
+    """Identified corners followed from frame to frame: ``ids`` (M,) and ``pts`` (M, 2).
+
+    ``start`` detects and identifies; ``update`` tracks with pyramidal Lucas-Kanade
+    (``cv2.calcOpticalFlowPyrLK``), re-refines each track to the saddle (no drift), drops tracks
+    whose forward-backward error exceeds ``fb_max_px`` or whose id is re-detected elsewhere, then
+    adds re-detected, re-identified corners that are not tracked.
+    """
+
+    def __init__(self, prm: VisionParams = VisionParams()):
+        self.prm = prm
+        self.ids = np.empty(0, dtype=int)
+        self.pts = np.empty((0, 2), np.float32)
+        self._gray: np.ndarray | None = None
+        self.dropped_fb = 0
+        self.dropped_id = 0
+        self.added = 0
+
+    def __len__(self) -> int:
+        return len(self.ids)
+
+    def positions(self) -> dict[int, np.ndarray]:
+        """{corner id: (2,) OpenCV pixel position} of the current frame."""
+        return {int(i): self.pts[j].astype(float) for j, i in enumerate(self.ids)}
+
+    def start(self, rgb: np.ndarray) -> None:
+        """Detect and identify the corners of the first frame."""
+        g = gray(rgb)
+        pts = detect_corners(g, self.prm)
+        ids = identify(rgb, pts, self.prm)
+        keep = ids >= 0
+        self.ids, self.pts, self._gray = ids[keep], pts[keep], g
+
+    def update(self, rgb: np.ndarray) -> None:
+        """Follow the tracked corners into the new frame ``rgb`` and re-find lost ones."""
+        prm = self.prm
+        g = gray(rgb)
+        ids, pts = self.ids, self.pts
+        if len(ids) and self._gray is not None:
+            lk = dict(winSize=(prm.lk_window_px, prm.lk_window_px), maxLevel=prm.lk_levels,
+                      criteria=(cv2.TERM_CRITERIA_EPS + cv2.TERM_CRITERIA_COUNT, 30, 0.01))
+            p0 = pts.reshape(-1, 1, 2).astype(np.float32)
+            p1, st1, _ = cv2.calcOpticalFlowPyrLK(self._gray, g, p0, None, **lk)
+            pb, st2, _ = cv2.calcOpticalFlowPyrLK(g, self._gray, p1, None, **lk)
+            fb = np.linalg.norm((pb - p0).reshape(-1, 2), axis=1)
+            good = (st1.ravel() == 1) & (st2.ravel() == 1) & (fb <= prm.fb_max_px)
+            hgt, wid = g.shape
+            p1 = p1.reshape(-1, 2)
+            good &= (p1[:, 0] >= 0) & (p1[:, 0] <= wid - 1) & (p1[:, 1] >= 0) & (p1[:, 1] <= hgt - 1)
+            self.dropped_fb += int((~good).sum())
+            ids, pts = ids[good], refine(g, p1[good], prm.subpix_half)
+        det = detect_corners(g, prm)
+        did = identify(rgb, det, prm)
+        # A track whose id is re-detected elsewhere has slipped to another corner: drop it.
+        found = {int(i): det[j] for j, i in enumerate(did) if i >= 0}
+        keep = np.array([i not in found or np.hypot(*(found[i] - q)) <= _SAME_PX
+                         for i, q in zip(ids.tolist(), pts, strict=True)], dtype=bool)
+        self.dropped_id += int((~keep).sum())
+        ids, pts = ids[keep], pts[keep]
+        new = np.flatnonzero((did >= 0) & ~np.isin(did, ids))
+        if len(new) and len(pts):
+            dmin = np.min(np.linalg.norm(det[new, None, :] - pts[None, :, :], axis=2), axis=1)
+            new = new[dmin > prm.min_distance]
+        self.added += len(new)
+        self.ids = np.concatenate((ids, did[new]))
+        self.pts = np.vstack((pts, det[new])).astype(np.float32)
+        self._gray = g
