@@ -59,6 +59,7 @@ class Gains:
     escape_band: float = 3.0
     escape_ratio: float = 0.0
     distances: str = "constant"
+    anti_windup: bool = True
     d_min: float = 0.05
     boundary_px: float = 0.0
     aligned_tol_px: float = 1.0
@@ -282,6 +283,11 @@ class EpipolarSMC:
         d12 = -self._distances(m)[1]  # signed: C1 is behind C2
         v = d12 * math.cos(a1) ** 2 / (g.alpha_e * math.sin(a2)) * (
             -g.k0 * xi12 - g.k1 * sat_sign(s, g.boundary_px))
+        if g.anti_windup and abs(v) > g.v_max:
+            # Saturated: the equivalent control of (21) is not applied, so integrating xi12 would
+            # drive s away from 0 (windup) and leave xi12 parked near -k1/k0 sign(s) for as long as
+            # s takes to come back. Keep the state on the surface s = 0 instead.
+            self._xi0 = -xi12 / g.k0
         if not self._use_ar:
             e_rot, mode = m.e23, "depth_e23"
         elif g.final_heading == "e21":

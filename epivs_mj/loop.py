@@ -38,7 +38,7 @@ def gains_of(scn: Scenario) -> Gains:
         lambda_t=c.lambda_t, k_v=c.k_v, k_w=c.k_w, k0=c.k0, k1=c.k1,
         e23_switch_px=c.e23_switch_px, stop_px=c.stop_px, v_max=c.v_max,
         w_max=math.radians(c.w_max_deg), escape_band=c.escape_band, escape_ratio=c.escape_ratio,
-        boundary_px=c.boundary_px, distances=c.distances,
+        boundary_px=c.boundary_px, distances=c.distances, anti_windup=c.anti_windup,
         aligned_tol_px=c.aligned_tol_px, final_heading=c.final_heading,
         stop_heading_px=c.stop_heading_px,
     )

@@ -103,6 +103,7 @@ class ControllerSpec:
                         "is the believed initial distance |C1 C3|, scaled along the way by the ratios of "
                         "the triangle C1 C2 C3 that the epipoles give, law of sines)",
                         choices=("constant", "triangle"))
+    anti_windup: bool = _f(True, "keep the integral surface (20) at s = 0 while v saturates (no windup)")
     boundary_px: float = _f(0.0, "boundary layer of every sign() (px); 0 = the paper's pure sign",
                             ge=0.0)
     final_heading: str = _f("e21", "step 2 rotational feedback after e23: e22ar (the paper's I2ar, "

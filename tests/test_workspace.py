@@ -1,0 +1,45 @@
+"""The MuJoCo robot across the documented workspace, exact epipoles, 10 Hz, 100 ms latency."""
+
+import math
+
+import numpy as np
+import pytest
+from conftest import SCENARIOS
+
+from epivs_mj import loop, scenario
+
+LAB = SCENARIOS / "lab" / "exact_mujoco.toml"
+
+#: Starts over the workspace: 0.25 <= |x| <= 1.5 m, z in [-4, -1.2] m, heading within 20 deg of
+#: facing the target (phi = atan2(x, -z) + offset).
+STARTS = [(x, z, off) for x, z, off in [
+    (-1.5, -4.0, -20.0), (-1.5, -1.2, 20.0), (1.5, -4.0, 20.0), (1.5, -1.2, -20.0),
+    (0.25, -4.0, 0.0), (-0.25, -1.2, 20.0), (0.8, -2.5, 0.0), (-0.6, -3.0, 10.0),
+    (1.0, -1.8, -10.0), (-1.1, -2.2, -15.0), (0.4, -3.5, 15.0), (-0.3, -2.0, -5.0)]]
+
+
+def test_workspace_starts_converge_on_the_mujoco_plant(tmp_path):
+    pos, head = [], []
+    for i, (x, z, off) in enumerate(STARTS):
+        phi = math.degrees(math.atan2(x, -z)) + off
+        scn = scenario.load(LAB, [f"start.x={x}", f"start.z={z}", f"start.phi_deg={phi}"])
+        m = loop.run(scn, tmp_path / str(i))
+        assert m["converged"], (x, z, off, m["stop_reason"], m["message"])
+        assert m["max_abs_v"] <= 1.2 + 1e-12
+        pos.append(m["final_error"]["position_m"])
+        head.append(m["final_error"]["heading_deg"])
+    assert np.percentile(pos, 95) <= 0.02
+    assert np.percentile(head, 95) <= 1.0
+
+
+def test_lab_scenario_runs_the_wheels(tmp_path):
+    m = loop.run(scenario.load(LAB), tmp_path)
+    assert m["converged"]
+    import csv
+
+    rows = list(csv.DictReader(open(tmp_path / "log.csv")))
+    moving = [r for r in rows if r["mode"] not in ("final", "stop") and abs(float(r["v"])) > 0.3]
+    assert moving
+    # Achieved wheel speeds follow the commands within 10 % once the motion settles.
+    r = moving[len(moving) // 2]
+    assert float(r["wl"]) == pytest.approx(float(r["wl_cmd"]), rel=0.1, abs=0.2)
