@@ -20,10 +20,11 @@ import numpy as np
 
 from . import record
 from .controller import AlignedStartError, EpipolarSMC, Gains, Measured
+from .faults import Occlusion, jittered_latency
 from .geometry import Pose, alpha_x
 from .plant import Plant
 from .scenario import Scenario, dumps
-from .sensing import ExactSensing, PointsSensing, Sensing, SensingFailure, paper_points
+from .sensing import ExactSensing, PointsSensing, Reading, Sensing, SensingFailure, paper_points
 
 #: Consecutive periods without a usable epipole before the run stops with ``invalid_epipole``.
 MAX_HOLD_S = 1.0
@@ -52,7 +53,8 @@ def make_plant(scn: Scenario) -> Plant:
         return KinematicPlant(scn.sim.timestep_s)
     from .plant_mujoco import MujocoPlant
 
-    return MujocoPlant(scn.camera.camera, timestep=scn.sim.timestep_s)
+    return MujocoPlant(scn.camera.camera, timestep=scn.sim.timestep_s,
+                       wheel_friction_scale=scn.faults.wheel_friction_scale)
 
 
 def point_cloud(scn: Scenario) -> np.ndarray:
@@ -138,6 +140,11 @@ class Run:
         plant.reset(start)
         stats.pose = start
         sensing = make_sensing(scn, plant, rng)
+        f = scn.faults
+        occ = Occlusion(f.occlusion_box, f.occlusion_window_s, scn.camera.width, scn.camera.height)
+        sensing.occlusion = plant.occlusion = None if occ.empty else occ
+        frng = np.random.default_rng([scn.seed, 1])  # faults draw apart from the image noise
+        jitter = round(f.latency_jitter_s / dt)
         ctrl = EpipolarSMC(gains_of(scn))
         e13, e31 = sensing.start(start)
         stats.e13, stats.e31 = e13, e31
@@ -147,10 +154,15 @@ class Run:
         pending: deque[tuple[int, float, float]] = deque()
         k = 0  # plant steps since the start
         holds = 0
+        due_last = 0
         while True:
             t = k * dt
+            occ.update(t)
             if k > 0:
-                reading = sensing.measure(plant.pose())
+                if f.drop_prob > 0.0 and frng.random() < f.drop_prob:
+                    reading = Reading(problem="frame dropped")
+                else:
+                    reading = sensing.measure(plant.pose())
             c0 = time.perf_counter()
             cmd = ctrl(t, Measured(reading.e23, reading.e32, reading.e12, reading.e21,
                                    reading.e22ar))
@@ -165,12 +177,15 @@ class Run:
                 return "converged", "|e12 - e13| below controller.stop_px"
             holds = holds + 1 if cmd.mode == "hold" else 0
             if holds >= max_hold:
-                return "invalid_epipole", reading.problem or "no usable epipole for a second"
+                lost = "too few" in reading.problem
+                return ("lost_features" if lost else "invalid_epipole",
+                        reading.problem or "no usable epipole for a second")
             if k >= n_end:
                 return "timeout", f"duration_s = {scn.duration_s:g} s reached"
             if self.should_stop():
                 return "interrupted", "stopped by a signal"
-            pending.append((k + lat, cmd.v, cmd.w))
+            due_last = max(due_last, k + jittered_latency(lat, jitter, frng))  # never overtakes
+            pending.append((due_last, cmd.v, cmd.w))
             end = k + period
             while k < end:
                 while pending and pending[0][0] <= k:

@@ -61,6 +61,7 @@ class KinematicPlant:
 
     def __init__(self, timestep: float = 0.001):
         self.timestep = timestep
+        self.occlusion = None  # no camera: nothing to occlude
         self._x = self._z = self._phi = 0.0
         self._v = self._w = 0.0
 

@@ -20,6 +20,7 @@ class MujocoPlant:
         self.camera = camera
         self.world = World(camera, timestep=timestep, wheel_friction_scale=wheel_friction_scale)
         self.timestep = self.world.timestep
+        self.occlusion = None  # a faults.Occlusion painted over onboard frames while active
         self._renderer = None
 
     def reset(self, pose: Pose) -> None:
@@ -47,7 +48,10 @@ class MujocoPlant:
             from .rendering import Renderer
 
             self._renderer = Renderer(self.world.model)
-        return self._renderer.render(self.world.data, camera_name)
+        image = self._renderer.render(self.world.data, camera_name)
+        if camera_name == "onboard" and self.occlusion is not None:
+            image = self.occlusion.paint(image)
+        return image
 
     def close(self) -> None:
         if self._renderer is not None:

@@ -151,6 +151,22 @@ class VisionSpec:
 
 
 @dataclass(frozen=True)
+class FaultsSpec:
+    """Fault injection; every draw comes from the run's seed."""
+
+    drop_prob: float = _f(0.0, "probability that a frame is lost (no image that period; the last "
+                          "command holds)", ge=0.0, le=1.0)
+    latency_jitter_s: float = _f(0.0, "extra latency per command, uniform in [0, this] (s); commands "
+                                 "never overtake each other", ge=0.0)
+    wheel_friction_scale: float = _f(1.0, "friction of the driven wheels times this (wheel slip; "
+                                     "mujoco plant)", gt=0.0)
+    occlusion_box: tuple = _f((0.0, 0.0, 0.0, 0.0), "hidden image region [u0, v0, u1, v1] in "
+                              "fractions of width and height (top-left origin); empty = none",
+                              length=4)
+    occlusion_window_s: tuple = _f((0.0, 0.0), "time window [t0, t1] of the occlusion (s)", length=2)
+
+
+@dataclass(frozen=True)
 class GoalSpec:
     """Tolerances for ``goal_reached`` in metrics.json (reporting only; the law stops on its own)."""
 
@@ -184,6 +200,7 @@ class Scenario:
     sim: SimSpec = field(default_factory=SimSpec)
     points: PointsSpec = field(default_factory=PointsSpec)
     vision: VisionSpec = field(default_factory=VisionSpec)
+    faults: FaultsSpec = field(default_factory=FaultsSpec)
     goal: GoalSpec = field(default_factory=GoalSpec)
     limits: LimitsSpec = field(default_factory=LimitsSpec)
 
@@ -314,6 +331,11 @@ def check_runnable(scn: Scenario, where: str = "scenario") -> None:
             "unobservable from the epipoles (e12 = e13 all the way); move it off the axis")
     if scn.sensing == "rendered" and scn.plant != "mujoco":
         raise ScenarioError(f"{where}: sensing: 'rendered' needs plant = 'mujoco'")
+    box = scn.faults.occlusion_box
+    if any(not 0.0 <= b <= 1.0 for b in box):
+        raise ScenarioError(f"{where}: faults.occlusion_box: fractions must be in [0, 1], got {list(box)}")
+    if scn.faults.wheel_friction_scale != 1.0 and scn.plant != "mujoco":
+        raise ScenarioError(f"{where}: faults.wheel_friction_scale: wheel slip needs plant = 'mujoco'")
     dt = scn.sim.timestep_s
     for key, span in (("camera.rate_hz", 1.0 / scn.camera.rate_hz),
                       ("camera.latency_s", scn.camera.latency_s)):

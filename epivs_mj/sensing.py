@@ -94,6 +94,7 @@ class ExactSensing:
         self.x0 = camera.principal_px[0]
         self.noise = noise_px
         self.rng = rng or np.random.default_rng(0)
+        self.occlusion = None  # no image: an occlusion has no effect on exact epipoles
         self._c1 = self._c2 = self._ar = None
 
     def _e(self, a: Pose, b: Pose) -> float:
@@ -144,6 +145,7 @@ class PointsSensing:
         self.rng = rng or np.random.default_rng(0)
         self.method = method
         self.min_points = max(8, min_points)
+        self.occlusion = None  # a faults.Occlusion, set by the loop
         self._i1 = self._i3 = self._i2 = self._ar = None
 
     def image(self, pose: Pose) -> tuple[np.ndarray, np.ndarray]:
@@ -151,6 +153,8 @@ class PointsSensing:
         uv, vis = self.camera.project(pose, self.points)
         if self.noise > 0.0:
             uv = uv + self.noise * self.rng.standard_normal(uv.shape)
+        if self.occlusion is not None:
+            vis = self.occlusion.mask(uv, vis)
         return uv, vis
 
     def _pair(self, a: tuple[np.ndarray, np.ndarray], b: tuple[np.ndarray, np.ndarray]) -> PairEstimate:
