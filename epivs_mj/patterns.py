@@ -8,16 +8,26 @@ Frames. Everything here is in the paper's 3D target frame (see ``geometry``): x 
 z forward, origin at the target camera's optical centre C3. The MuJoCo world maps as
 X = z, Y = -x, Z = CAMERA_HEIGHT - y (see ``world``).
 
-Layout (Fig. 10 of the paper used "two planes consisting on squared patterns"; here three
-vertical boards form a concave "U" beyond the target so that a robot anywhere in the workspace
-sees one or two of them from the inside, never one board behind another):
+Layout (Fig. 10 of the paper used "two planes consisting on squared patterns"). The camera is
+level at ``CAMERA_HEIGHT``, so the horizon (image row 0) separates what is above camera height
+from what is below it in EVERY view: a board entirely below camera height never hides a farther
+board entirely above it (and vice versa). The layout uses that to put three depth layers in the
+target's view that never occlude one another, wherever the robot is:
 
-* ``centre``: frontal (facing -z), 24 x 12 squares, centred on x = 0 at z = 3.2 m;
-* ``left`` and ``right``: wings yawed by +-45 deg whose inner edges meet the centre board's ends
-  and run 3.5 m outward and toward the robot (down to z ~ 0.8 m).
+* ``far``: frontal (facing -z) at z = 4.6 m, 40 x 12 squares of 0.14 m (5.6 m wide), pattern area
+  0.44 m to 2.12 m above the floor, entirely ABOVE the camera;
+* ``near_left``, ``near_right``: a low board folded in two, 15 x 5 squares of 0.07 m each, pattern
+  area 0.02 m to 0.37 m above the floor (entirely BELOW the camera, its frame too); the panels meet
+  at x = 0, z = 1.1 m and are yawed +-20 deg so that their outer ends come toward the robot
+  (z ~ 0.74 m): two more planes, at a quarter of the far board's depth;
+* ``wing_left``, ``wing_right``: 24 x 12 squares of 0.14 m (0.10 m to 1.78 m above the floor),
+  yawed +-45 deg, their inner edges 3 cm beyond the far board's ends, running 3.36 m outward and
+  toward the robot (down to z ~ 2.2 m): they fill the view of a robot that looks far to the side.
 
-Squares are 0.13 m; wings are 27 x 12 squares; pattern areas span 0.10 m to 1.66 m above the floor
-(camera at 0.40 m).
+From the target the image holds ~370 corners of ``far`` (upper half) and ~50 of the near panels
+(lower half); a pair of views 1 m apart is far from any homography (tens of px RMS toward the
+target). Squares are 0.14 m on the far boards (>= 9.5 px from the farthest workspace pose) and
+0.07 m on the near board (>= 8 px from there).
 
 Coding (identifiable corners). Each board is a checkerboard whose squares alternate between a
 DARK palette (``DARK``: 5 colours) and a LIGHT palette (``LIGHT``: 6 colours), so every inner
@@ -43,9 +53,10 @@ from .geometry import Camera, Pose
 #: the ``onboard`` camera of ``models/p3dx/p3dx.xml`` (a test checks).
 CAMERA_HEIGHT = 0.40
 
-#: Side of one square (m) and height of the lower edge of the pattern areas above the floor (m).
-SQUARE = 0.13
-PATTERN_BOTTOM = 0.10
+#: Grey frame around a pattern area (m), beyond its sides and above its top edge; a board below
+#: camera height keeps its whole frame below it (``LOW_FRAME_MARGIN``).
+FRAME_MARGIN = 0.05
+LOW_FRAME_MARGIN = 0.01
 
 #: Palettes (RGB in [0, 1]): dark squares, light squares. PALETTE indices: DARK first, then LIGHT.
 DARK = np.array([
@@ -98,6 +109,16 @@ class Board(NamedTuple):
         """(width, height) of the pattern area (m)."""
         return self.cols * self.square, self.rows * self.square
 
+    @property
+    def frame_margin(self) -> float:
+        """Grey frame beyond the pattern area's sides and top (m); the frame stands on the floor."""
+        return LOW_FRAME_MARGIN if self.bottom + self.size[1] < CAMERA_HEIGHT else FRAME_MARGIN
+
+    @property
+    def bottom(self) -> float:
+        """Height of the pattern area's lower edge above the floor (m)."""
+        return CAMERA_HEIGHT - (self.centre[1] + 0.5 * self.rows * self.square)
+
     def point(self, row: float, col: float) -> np.ndarray:
         """Paper-frame point at fractional (row, col) grid coordinates; (0, 0) is the top-left."""
         du = (col - 0.5 * self.cols) * self.square
@@ -105,22 +126,31 @@ class Board(NamedTuple):
         return np.asarray(self.centre) + du * self.u + np.array([0.0, dv, 0.0])
 
 
+def _board(name: str, x: float, z: float, yaw_deg: float, cols: int, rows: int, square: float,
+           bottom: float) -> Board:
+    """A board whose pattern area is centred on (x, z), its lower edge ``bottom`` above the floor."""
+    yc = CAMERA_HEIGHT - (bottom + 0.5 * rows * square)  # paper y (down) of the centre row
+    return Board(name, (x, yc, z), math.radians(yaw_deg), cols, rows, square)
+
+
 def _make_boards() -> tuple[Board, ...]:
-    rows = 12
-    yc = CAMERA_HEIGHT - (PATTERN_BOTTOM + 0.5 * rows * SQUARE)  # paper y of the centre row
-    centre_cols, wing_cols = 24, 27
-    zc = 3.2
-    half = 0.5 * centre_cols * SQUARE
-    wing_len = wing_cols * SQUARE
-    a = math.radians(45.0)
-    gap = 0.03  # between the centre board's end and a wing's inner edge (m)
-    boards = [Board("centre", (0.0, yc, zc), 0.0, centre_cols, rows, SQUARE)]
-    for name, sgn in (("left", -1.0), ("right", 1.0)):
-        # inner edge at (sgn * (half + gap), zc); the wing runs outward and toward -z
-        ix, iz = sgn * (half + gap), zc
-        cx = ix + sgn * 0.5 * wing_len * math.cos(a)
-        cz = iz - 0.5 * wing_len * math.sin(a)
-        boards.append(Board(name, (cx, yc, cz), -sgn * a, wing_cols, rows, SQUARE))
+    far_z, far_sq, far_cols, far_rows, far_bottom = 4.6, 0.14, 40, 12, 0.44
+    near_z, near_sq, near_cols, near_rows, near_bottom, near_yaw = 1.1, 0.07, 15, 5, 0.02, 20.0
+    wing_sq, wing_cols, wing_rows, wing_bottom, wing_yaw = 0.14, 24, 12, 0.10, 45.0
+    near_gap, wing_gap = 0.02, 0.03  # at the near board's fold; between the far board and a wing (m)
+    boards = [_board("far", 0.0, far_z, 0.0, far_cols, far_rows, far_sq, far_bottom)]
+    a = math.radians(near_yaw)
+    w = near_cols * near_sq
+    for name, s in (("near_left", -1.0), ("near_right", 1.0)):
+        ix = s * 0.5 * near_gap  # inner edge at (ix, near_z); the panel runs outward, toward -z
+        boards.append(_board(name, ix + s * 0.5 * w * math.cos(a), near_z - 0.5 * w * math.sin(a),
+                             -s * near_yaw, near_cols, near_rows, near_sq, near_bottom))
+    a = math.radians(wing_yaw)
+    w = wing_cols * wing_sq
+    for name, s in (("wing_left", -1.0), ("wing_right", 1.0)):
+        ix = s * (0.5 * far_cols * far_sq + wing_gap)
+        boards.append(_board(name, ix + s * 0.5 * w * math.cos(a), far_z - 0.5 * w * math.sin(a),
+                             -s * wing_yaw, wing_cols, wing_rows, wing_sq, wing_bottom))
     return tuple(boards)
 
 
@@ -256,8 +286,10 @@ def corner_of_code(code: tuple[int, int, int, int]) -> int | None:
 
 
 def _occluded(origin: np.ndarray, points: np.ndarray, boards: tuple[Board, ...],
-              own: np.ndarray) -> np.ndarray:
-    """True where the segment origin -> point crosses another board's pattern area."""
+              own: np.ndarray, pad_per_m: float = 0.0) -> np.ndarray:
+    """True where the segment origin -> point crosses another board (its pattern area or the grey
+    frame around it, which stands on the floor), grown by ``pad_per_m`` metres per metre of range
+    (a fixed margin in pixels: a corner that grazes a nearer board's edge is not cleanly seen)."""
     out = np.zeros(len(points), dtype=bool)
     d = points - origin
     for k, b in enumerate(boards):
@@ -267,23 +299,34 @@ def _occluded(origin: np.ndarray, points: np.ndarray, boards: tuple[Board, ...],
             t = (np.asarray(b.centre) - origin) @ n / denom
         hit = origin + t[:, None] * d
         rel = hit - np.asarray(b.centre)
+        pad = pad_per_m * np.linalg.norm(hit - origin, axis=1)
         w, h = b.size
-        inside = (np.abs(rel @ b.u) <= 0.5 * w) & (np.abs(rel[:, 1]) <= 0.5 * h)
+        top = -0.5 * h - b.frame_margin - pad  # paper y (down) relative to the centre row
+        floor = CAMERA_HEIGHT - b.centre[1]
+        inside = ((np.abs(rel @ b.u) <= 0.5 * w + b.frame_margin + pad)
+                  & (rel[:, 1] >= top) & (rel[:, 1] <= floor))
         out |= (own != k) & (t > 1e-9) & (t < 1 - 1e-9) & inside
     return out
 
 
-def visible_corners(camera: Camera, pose: Pose, margin_px: float = 0.0) -> np.ndarray:
-    """(N,) bool: pattern corners in front of the camera at ``pose``, inside the image (minus
-    ``margin_px``), on the front side of their board and not hidden behind another board."""
-    pts = pattern_corners()
-    ids = corner_ids()
-    uv, vis = camera.project(pose, pts)
+def visible_points(camera: Camera, pose: Pose, points: np.ndarray, board: np.ndarray,
+                   margin_px: float = 0.0, occluder_px: float = 4.0) -> np.ndarray:
+    """(N,) bool: which ``points`` (N, 3) on boards ``board`` (N,) the camera at ``pose`` sees: in
+    front of it, inside the image (minus ``margin_px``), on the front side of their board, neither
+    hidden behind another board nor within ``occluder_px`` of a nearer board's outline."""
+    uv, vis = camera.project(pose, points)
     half = np.array([camera.width / 2.0, camera.height / 2.0]) - margin_px
     vis &= np.all(np.abs(uv) < half, axis=1)
     origin = np.array([pose.x, 0.0, pose.z])
-    normals = np.array([b.normal for b in BOARDS])[ids.board]
-    centres = np.array([b.centre for b in BOARDS])[ids.board]
+    normals = np.array([b.normal for b in BOARDS])[board]
+    centres = np.array([b.centre for b in BOARDS])[board]
     vis &= np.einsum("ij,ij->i", origin - centres, normals) > 0.0
-    vis &= ~_occluded(origin, pts, BOARDS, ids.board)
+    vis &= ~_occluded(origin, points, BOARDS, board, occluder_px / camera.alpha)
     return vis
+
+
+def visible_corners(camera: Camera, pose: Pose, margin_px: float = 0.0,
+                    occluder_px: float = 4.0) -> np.ndarray:
+    """(N,) bool: the pattern corners (``pattern_corners``) that the camera at ``pose`` sees (see
+    ``visible_points``)."""
+    return visible_points(camera, pose, pattern_corners(), corner_ids().board, margin_px, occluder_px)

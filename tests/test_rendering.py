@@ -111,8 +111,10 @@ def test_square_colours_recoverable(render_backend: str):
             rr, cc = np.mgrid[0 : b.rows, 0 : b.cols]
             pts = np.array([b.point(r + 0.5, c + 0.5) for r, c in zip(rr.ravel(), cc.ravel(),
                                                                        strict=True)])
-            uv, vis = cam.project(p, pts)
-            if np.dot(np.array([p.x, 0, p.z]) - b.centre, b.normal) <= 0 or vis.sum() < 20:
+            uv, _ = cam.project(p, pts)
+            vis = patterns.visible_points(cam, p, pts, np.full(len(pts), k), margin_px=2.0,
+                                          occluder_px=2.0)
+            if vis.sum() < 20:
                 continue
             px = np.rint(uv[vis] + centre).astype(int)
             got = _classify(img[px[:, 1], px[:, 0]])

@@ -128,8 +128,29 @@ def test_scene_boards_match_patterns(world: World):
         np.testing.assert_allclose(n, b.normal, atol=1e-5)
         tex = m.mat_texid[m.geom_matid[g.id]]
         assert m.texture(int(np.max(tex))).name == f"board_{b.name}"
-    assert patterns.PATTERN_BOTTOM + patterns.BOARDS[0].size[1] / 2 == pytest.approx(
-        CAMERA_HEIGHT - patterns.BOARDS[0].centre[1])
+        # the frame stands on the floor; a board below camera height keeps its frame below it
+        fg = m.geom(f"board_{b.name}")
+        frame_top = d.geom_xpos[fg.id][2] + m.geom_size[fg.id][1]
+        assert d.geom_xpos[fg.id][2] - m.geom_size[fg.id][1] == pytest.approx(0.0, abs=1e-6)
+        assert frame_top >= b.bottom + b.size[1]
+        if b.bottom + b.size[1] < CAMERA_HEIGHT:
+            assert frame_top < CAMERA_HEIGHT
+
+
+def test_layout_depth_layers_never_occlude():
+    """Every board lies entirely above or entirely below camera height, and the target's view holds
+    boards of at least three planes at clearly different depths (see patterns)."""
+    for b in patterns.BOARDS:
+        lo, hi = b.bottom, b.bottom + b.size[1]
+        assert hi < CAMERA_HEIGHT or lo > CAMERA_HEIGHT or b.name.startswith("wing"), b.name
+    vis = patterns.visible_corners(Camera(), Pose(0.0, 0.0, 0.0), margin_px=8.0)
+    ids = patterns.corner_ids()
+    per = {b.name: int((vis & (ids.board == k)).sum()) for k, b in enumerate(patterns.BOARDS)}
+    assert sum(per.values()) >= 300, per
+    in_view = [b for k, b in enumerate(patterns.BOARDS) if per[b.name] >= 20]
+    assert len({(round(b.yaw, 3), round(b.centre[2], 1)) for b in in_view}) >= 3, per
+    z = patterns.pattern_corners()[vis][:, 2]
+    assert z.max() / z.min() > 3.0
 
 
 def test_textures_match_patterns():

@@ -1,12 +1,17 @@
-"""Paint the board textures of scene.xml from epivs_mj.patterns (the single source of truth).
+"""Paint the board textures and write the board geoms of scene.xml from epivs_mj.patterns (the
+single source of truth for the layout).
 
 Run from anywhere: ``python models/p3dx/assets/make_textures.py``. Writes ``board_<name>.png``
 beside this script, one texel block of TEXELS x TEXELS per square, row 0 of the image = top row of
-the board as seen from the front, column 0 = its left edge. Needs numpy and opencv.
+the board as seen from the front, column 0 = its left edge; then rewrites the ``<texture>`` /
+``<material>`` lines and the board geoms between the ``boards:begin`` / ``boards:end`` markers of
+``../scene.xml``. Needs numpy and opencv.
 """
 
 from __future__ import annotations
 
+import math
+import re
 import sys
 from pathlib import Path
 
@@ -21,6 +26,9 @@ from epivs_mj import patterns  # noqa: E402
 #: Texels per square side.
 TEXELS = 16
 
+FRAME_HALF_THICKNESS = 0.01
+PATTERN_OFFSET = 0.001  # pattern plane in front of the frame's front face (m)
+
 
 def board_image(k: int) -> np.ndarray:
     """RGB uint8 image (rows*TEXELS, cols*TEXELS, 3) of board ``k``."""
@@ -29,11 +37,58 @@ def board_image(k: int) -> np.ndarray:
     return np.repeat(np.repeat(rgb, TEXELS, axis=0), TEXELS, axis=1)
 
 
+def _fmt(v) -> str:
+    return " ".join(f"{float(x):.6g}" if abs(float(x)) > 1e-12 else "0" for x in v)
+
+
+def board_xml(b: patterns.Board) -> tuple[str, str]:
+    """(asset lines, worldbody lines) of one board."""
+    h = patterns.CAMERA_HEIGHT
+    w, hh = b.size
+    top = b.bottom + hh
+    low = top < h
+    margin = b.frame_margin
+    if low:
+        assert top + margin < h, f"the frame of {b.name} would reach camera height"
+    c = np.asarray(b.centre)
+    pos = np.array([c[2], -c[0], h - c[1]])  # paper -> MuJoCo
+    xaxis = np.array([math.sin(b.yaw), -math.cos(b.yaw), 0.0])  # board u in MuJoCo
+    normal = np.array([-math.cos(b.yaw), -math.sin(b.yaw), 0.0])  # front normal in MuJoCo
+    frame_top = top + margin
+    fpos = pos - (PATTERN_OFFSET + FRAME_HALF_THICKNESS) * normal
+    fpos[2] = 0.5 * frame_top
+    xy = f"{_fmt(xaxis)} 0 0 1"
+    frame_size = _fmt([0.5 * w + margin, 0.5 * frame_top, FRAME_HALF_THICKNESS])
+    asset = (f'    <texture name="board_{b.name}" type="2d" file="board_{b.name}.png"/>\n'
+             f'    <material name="board_{b.name}" texture="board_{b.name}" texrepeat="1 1" '
+             f'texuniform="false"\n              specular="0" shininess="0" reflectance="0"/>\n')
+    body = (f'    <geom name="board_{b.name}" class="board_frame" type="box" pos="{_fmt(fpos)}"\n'
+            f'          xyaxes="{xy}" size="{frame_size}"/>\n'
+            f'    <geom name="pattern_{b.name}" class="pattern" type="plane" pos="{_fmt(pos)}"\n'
+            f'          xyaxes="{xy}" size="{_fmt([0.5 * w, 0.5 * hh, 0.1])}" material="board_{b.name}"/>\n')
+    return asset, body
+
+
+def write_scene(path: Path = HERE.parent / "scene.xml") -> None:
+    """Rewrite the generated blocks of scene.xml from patterns.BOARDS."""
+    text = path.read_text()
+    assets, bodies = zip(*(board_xml(b) for b in patterns.BOARDS), strict=True)
+    for tag, block in (("assets", "".join(assets)), ("boards", "".join(bodies))):
+        pat = re.compile(rf"(<!-- {tag}:begin[^>]*-->\n).*?[ \t]*(<!-- {tag}:end -->)", re.S)
+        text, n = pat.subn(lambda m, blk=block: m.group(1) + blk + "    " + m.group(2), text)
+        assert n == 1, f"markers {tag}:begin / {tag}:end not found in {path}"
+    path.write_text(text)
+    print(path)
+
+
 def main() -> None:
+    for old in HERE.glob("board_*.png"):
+        old.unlink()
     for k, b in enumerate(patterns.BOARDS):
         path = HERE / f"board_{b.name}.png"
         cv2.imwrite(str(path), cv2.cvtColor(board_image(k), cv2.COLOR_RGB2BGR))
         print(path)
+    write_scene()
 
 
 if __name__ == "__main__":
