@@ -18,6 +18,7 @@ every F estimate (the controller assumes the principal point at the centre).
 from __future__ import annotations
 
 from dataclasses import dataclass
+from functools import cache
 
 import cv2
 import numpy as np
@@ -182,7 +183,41 @@ def identify(rgb: np.ndarray, pts: np.ndarray, prm: VisionParams = VisionParams(
             ids[i] = k
     uniq, counts = np.unique(ids[ids >= 0], return_counts=True)
     ids[np.isin(ids, uniq[counts > 1])] = -1
-    return ids
+    return _neighbour_consistent(p, h, v, ids)
+
+
+@cache
+def _grid_index() -> tuple[dict[tuple[int, int, int], int], np.ndarray]:
+    """{(board, row, col): corner id} and the (N, 3) (board, row, col) of each corner id."""
+    c = patterns.corner_ids()
+    brc = np.column_stack((c.board, c.row, c.col))
+    return {tuple(int(x) for x in t): i for i, t in enumerate(brc)}, brc
+
+
+def _neighbour_consistent(p: np.ndarray, h: np.ndarray, v: np.ndarray, ids: np.ndarray) -> np.ndarray:
+    """Keep an identity only if a grid neighbour (the detected corner nearest p +- h, p +- v, within
+    a third of a square) carries the identity that the board's grid predicts for it.
+
+    One misclassified square often turns a corner's code into another valid code (about half of
+    the codes are in use); an isolated wrong identity then has no consistent neighbour, while a
+    correct one has up to four."""
+    out = ids.copy()
+    cand = np.flatnonzero(ids >= 0)
+    if len(cand) == 0:
+        return out
+    index, brc = _grid_index()
+    tree = cKDTree(p)
+    step = (np.hypot(h[cand, 0], h[cand, 1]) + np.hypot(v[cand, 0], v[cand, 1]))[:, None] / 2.0
+    agree = np.zeros(len(cand), dtype=bool)
+    for vec, dr, dc in ((h, 0, 1), (-h, 0, -1), (v, 1, 0), (-v, -1, 0)):
+        dist, j = tree.query(p[cand] + vec[cand], k=1)
+        near = dist < step[:, 0] / 3.0
+        b, r, c = brc[ids[cand]].T
+        want = np.array([index.get((int(bb), int(rr) + dr, int(cc) + dc), -2)
+                         for bb, rr, cc in zip(b, r, c, strict=True)])
+        agree |= near & (ids[j] == want)
+    out[cand[~agree]] = -1
+    return out
 
 
 def detect_identified(rgb: np.ndarray, prm: VisionParams = VisionParams()) -> dict[int, np.ndarray]:
@@ -245,10 +280,16 @@ class Tracker:
             ids, pts = ids[good], refine(g, p1[good], prm.subpix_half)
         det = detect_corners(g, prm)
         did = identify(rgb, det, prm)
-        # A track whose id is re-detected elsewhere has slipped to another corner: drop it.
+        # Re-identification of every track against this frame's detections: a track whose id is
+        # re-detected elsewhere, or that sits on a detection identified as another corner, has
+        # slipped (typically by one square): drop it (the detection re-enters under its own id).
         found = {int(i): det[j] for j, i in enumerate(did) if i >= 0}
         keep = np.array([i not in found or np.hypot(*(found[i] - q)) <= _SAME_PX
                          for i, q in zip(ids.tolist(), pts, strict=True)], dtype=bool)
+        if len(det) and len(pts):
+            dist, j = cKDTree(det).query(pts, k=1)
+            other = (dist <= _SAME_PX) & (did[j] >= 0) & (did[j] != ids)
+            keep &= ~other
         self.dropped_id += int((~keep).sum())
         ids, pts = ids[keep], pts[keep]
         new = np.flatnonzero((did >= 0) & ~np.isin(did, ids))

@@ -54,11 +54,11 @@ def observe(plant, pose: Pose) -> tuple[Pose, dict[int, np.ndarray], np.ndarray]
                           for k, v in det.items()}, img
 
 
-def pair_errors(a: tuple, b: tuple) -> tuple[float, float] | None:
+def pair_errors(a: tuple, b: tuple, method: str = "magsac") -> tuple[float, float] | None:
     """|e_ab - truth|, |e_ba - truth| (px) of one rendered pair, None if F is invalid."""
     (pa, oa, _), (pb, ob, _) = a, b
     ks = sorted(oa.keys() & ob.keys())
-    est = pair_epipoles(np.array([oa[k] for k in ks]), np.array([ob[k] for k in ks]), "ransac")
+    est = pair_epipoles(np.array([oa[k] for k in ks]), np.array([ob[k] for k in ks]), method)
     if not est.valid:
         return None
     return abs(est.e_ab - epipole(pa, pb, CAM.alpha)), abs(est.e_ba - epipole(pb, pa, CAM.alpha))
@@ -92,9 +92,7 @@ def test_subpixel_accuracy(plant):
 def test_e12_e21_long_baseline(plant):
     """e12, e21 between two workspace poses >= 1 m apart, against eqs. (3)-(5) at the true poses.
 
-    Measured: median ~3.5 px, p95 ~25 px (the U of boards gives little parallax: a homography
-    explains a 1.2 m pair to 1-2 px RMS). The goal (median <= 1.5, p95 <= 5) is in the xfail below.
-    """
+    Measured: median 0.21 px, p95 1.60 px (MAGSAC++, Sampson refinement)."""
     errs, invalid = [], 0
     poses = workspace_poses()
     for pose in poses:
@@ -108,25 +106,29 @@ def test_e12_e21_long_baseline(plant):
     assert invalid <= 0.1 * len(poses), invalid  # extreme headings see a single board
     errs = np.array(errs)
     print(f"e12/e21: median {np.median(errs):.2f} px, p95 {np.percentile(errs, 95):.2f} px")
-    assert np.median(errs) < 6.0 and np.percentile(errs, 95) < 40.0
-
-
-@pytest.mark.xfail(reason="the target image I3 sees only the centre board (one plane): F(I2, I3) is "
-                   "degenerate until the scene puts off-plane corners in the target's view",
-                   strict=False)
-def test_e23_e32_against_target(plant):
-    i3 = observe(plant, TARGET)
-    errs = []
-    for pose in workspace_poses():
-        e = pair_errors(observe(plant, pose), i3)
-        assert e is not None, f"{pose}: I2-I3 pair invalid"
-        errs += e
-    errs = np.array(errs)
     assert np.median(errs) <= 1.5 and np.percentile(errs, 95) <= 5.0
 
 
-@pytest.mark.xfail(reason="up to 7 % of tracks end > 1 px off (slips not re-detected, and a "
-                   "~0.3 px render/pose offset while turning): open work", strict=False)
+def test_e23_e32_against_target(plant):
+    """e23, e32 of workspace poses against the target image, vs eqs. (3)-(5) at the true poses.
+
+    Measured: median 0.07 px, p95 0.58 px over 52 valid pairs; the two poses at (+-1.5, -1.2)
+    looking 20 deg beyond the bearing (71 deg off the target's axis) see only a wing, which the
+    target image does not: their pair is flagged invalid."""
+    i3 = observe(plant, TARGET)
+    errs, invalid = [], []
+    for pose in workspace_poses():
+        e = pair_errors(observe(plant, pose), i3)
+        if e is None:
+            invalid.append(pose)
+            continue
+        errs += e
+    assert len(invalid) <= 2 and all(abs(p.x) == 1.5 and p.z == -1.2 for p in invalid), invalid
+    errs = np.array(errs)
+    print(f"e23/e32: median {np.median(errs):.2f} px, p95 {np.percentile(errs, 95):.2f} px")
+    assert np.median(errs) <= 1.5 and np.percentile(errs, 95) <= 5.0
+
+
 def test_tracking_keeps_corners_along_motion(plant):
     plant.reset(Pose(0.8, -2.5, math.radians(10.0)))
     tr = vision.Tracker()
@@ -171,7 +173,7 @@ def test_start_leaves_plant_as_fresh_reset(plant):
     try:
         s.start(c1)
     except SensingFailure:
-        pass  # the planar target view (see the xfail above) may refuse the start
+        pass  # whatever the start decides, the plant must be as after a fresh reset
     q, d = plant.world.data.qpos.copy(), plant.world.data.qvel.copy()
     plant.reset(c1)
     np.testing.assert_array_equal(q, plant.world.data.qpos)
@@ -187,7 +189,6 @@ def test_same_images_same_numbers(plant):
     assert pair_errors(a, o) == pair_errors(b, o)
 
 
-@pytest.mark.xfail(reason="I1-I3 is degenerate: the target image sees a single plane", strict=False)
 def test_rendered_closed_loop_converges(tmp_path):
     from epivs_mj.loop import run
 
