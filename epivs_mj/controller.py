@@ -21,7 +21,9 @@ signed d23 the first row of (11) changes sign, so b of (17) becomes +sin(phi2 - 
 Beyond the paper (named options): the e23 reference starts at least ``escape_band`` T_h away from
 the singularity, on the side opposite to e32 (the direct motion of Fig. 4a), so a start that looks at
 the target leaves the |phi2 - psi2| < T_h band instead of staying in it forever; ``boundary_px``
-replaces sign() by a saturation of that width (0 keeps the paper's sign()).
+replaces sign() by a saturation of that width (0 keeps the paper's sign()); ``step2_early_frac``
+ends step 1 early when e23, e32 cannot be measured late in step 1 (the I2-I3 pair loses its
+parallax as the robot nears C3) while e12, e21 can, instead of holding a stale command.
 """
 
 from __future__ import annotations
@@ -65,6 +67,7 @@ class Gains:
     aligned_tol_px: float = 1.0
     final_heading: str = "e21"
     stop_heading_px: float = 1.5
+    step2_early_frac: float = 1.0
 
 
 class Measured(NamedTuple):
@@ -200,6 +203,9 @@ class EpipolarSMC:
         """The command for the period starting at time ``t`` (s) from the measured epipoles."""
         g = self.g
         needed = (m.e23, m.e32) if self.step == 1 and t < g.T else (m.e12, m.e21)
+        if (self.step == 1 and t >= g.step2_early_frac * g.T and not all(map(math.isfinite, needed))
+                and math.isfinite(m.e12) and math.isfinite(m.e21)):
+            return self._enter_step2(t, m)  # I2-I3 unmeasurable near C3: step 2 now
         if not all(math.isfinite(e) for e in needed):
             # No usable measurement: hold the last command (the loop stops after a while).
             return self._last._replace(mode="hold", store_aligned=False)

@@ -41,7 +41,7 @@ def gains_of(scn: Scenario) -> Gains:
         w_max=math.radians(c.w_max_deg), escape_band=c.escape_band, escape_ratio=c.escape_ratio,
         boundary_px=c.boundary_px, distances=c.distances, anti_windup=c.anti_windup,
         aligned_tol_px=c.aligned_tol_px, final_heading=c.final_heading,
-        stop_heading_px=c.stop_heading_px,
+        stop_heading_px=c.stop_heading_px, step2_early_frac=c.step2_early_frac,
     )
 
 

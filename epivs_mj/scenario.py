@@ -111,6 +111,9 @@ class ControllerSpec:
                             choices=("e22ar", "e21"))
     stop_heading_px: float = _f(1.5, "with final_heading = e21, the stop also needs |e21 - e31| "
                                 "below this (px)", gt=0.0)
+    step2_early_frac: float = _f(1.0, "step 2 may start from this fraction of T_s on when e23, e32 "
+                                 "are not measurable (I2-I3 without parallax near C3) but e12, e21 "
+                                 "are (1 = never early, the paper)", gt=0.0, le=1.0)
     aligned_tol_px: float = _f(1.0, "a start with |e31| below this is aligned with the target's "
                                "optical axis (depth unobservable) (px)", ge=0.0)
 
@@ -136,10 +139,11 @@ class PointsSpec:
 class VisionSpec:
     """The image pipeline of ``sensing = "rendered"`` (corners, Lucas-Kanade, F, epipoles)."""
 
-    estimator: str = _f("ransac", "F estimator: ransac or lmeds (robust, refined by the 8-point "
-                        "algorithm on the inliers) or 8point (the paper's plain algorithm)",
-                        choices=("ransac", "lmeds", "8point"))
-    ransac_px: float = _f(1.0, "RANSAC inlier threshold (px)", gt=0.0)
+    estimator: str = _f("magsac", "F estimator: magsac (MAGSAC++), ransac or lmeds (robust, the "
+                        "inliers refitted by the 8-point algorithm and refined to the least Sampson "
+                        "error) or 8point (the paper's plain algorithm on every correspondence)",
+                        choices=("magsac", "ransac", "lmeds", "8point"))
+    ransac_px: float = _f(1.0, "inlier threshold of magsac / ransac (px)", gt=0.0)
     min_corners: int = _f(30, "fewest correspondences a pair may have before it is invalid; the run "
                           "stops when the current image tracks fewer", ge=8)
     lk_window_px: int = _f(21, "Lucas-Kanade window size (px)", ge=5)

@@ -78,8 +78,8 @@ def test_every_paper_scenario_makes_a_conforming_env(path: Path) -> None:
 
 def test_rendered_sensing_gives_epipoles() -> None:
     pytest.importorskip("epivs_mj.rendered")
-    env = envmod.make(CASE1, ["plant='mujoco'", "sensing='rendered'", "camera.rate_hz=10.0",
-                              "duration_s=0.3"], image=False)
+    lab = Path(__file__).resolve().parents[1] / "scenarios" / "rendered" / "lab_direct.toml"
+    env = envmod.make(lab, ["duration_s=0.3"], image=False)
     ts = env.reset()
     assert ts.observation["epipoles_valid"][[0, 1, 5, 6]].all()  # e23, e32, e13, e31
     seen = np.zeros(len(envmod.EPIPOLES), dtype=bool)
