@@ -141,6 +141,11 @@ def build_parser() -> argparse.ArgumentParser:
     c.add_argument("scenario")
     c.add_argument("--set", action="append", default=[], metavar="KEY=VALUE")
     c.set_defaults(func=cmd_check)
+
+    from . import bench, sweep
+
+    sweep.add_parser(sub)
+    bench.add_parser(sub)
     return p
 
 

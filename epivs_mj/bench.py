@@ -1,0 +1,392 @@
+"""``epivs-mj bench [--json] [--repeats N] [--sweep-runs N]``: where the time of a run goes.
+
+Measures, each the median of ``--repeats``:
+
+* control steps per second of whole runs (``loop.run``: sensing, controller, plant, log.csv) in the
+  ``exact`` and ``points`` modes on the kinematic plant (targets: 20,000 and 2,000 steps/s);
+* the MuJoCo plant's physics per control period (10 Hz: 50 steps of 2 ms) and one bare frame render
+  of the onboard camera (640x480, warm renderer);
+* the rendered loop's per-stage cost per control period (physics, render, tracking, estimation,
+  control, recording) and its real-time factor, when ``sensing = "rendered"`` works here;
+* with ``--sweep-runs N``: a sweep of N ``points`` runs on the MuJoCo plant on 1 and on 2 workers
+  (target: 2 workers at least 1.6x faster).
+
+Prints the machine (platform, CPU count), the GL backend and renderer, and the package versions.
+Stage costs of the rendered loop come from ``timing.csv`` (render, tracking, estimation, control)
+and from timing wrappers this command puts around the plant's ``step`` and the log writers
+(physics, recording) for the duration of the measurement.
+"""
+
+from __future__ import annotations
+
+import argparse
+import contextlib
+import json
+import os
+import platform
+import statistics
+import sys
+import tempfile
+import time
+from collections.abc import Callable, Iterator
+from pathlib import Path
+from typing import Any
+
+from .scenario import Scenario, from_dict
+
+TARGETS = {"exact_steps_per_s": 20_000.0, "points_steps_per_s": 2_000.0, "sweep_speedup_2_workers": 1.6}
+
+EXACT = {"name": "bench_exact", "sensing": "exact", "plant": "kinematic", "duration_s": 20.0,
+         "start": {"x": 3.0, "z": -8.0, "phi_deg": 30.0}, "camera": {"rate_hz": 50.0},
+         "controller": {"stop_px": 1e-9}}
+POINTS = {**EXACT, "name": "bench_points", "sensing": "points"}
+RENDERED = {"name": "bench_rendered", "sensing": "rendered", "plant": "mujoco", "duration_s": 3.0,
+            "start": {"x": 0.8, "z": -2.5, "phi_deg": 10.0},
+            "camera": {"rate_hz": 10.0, "latency_s": 0.1},
+            "controller": {"d23_m": 5.0, "d12_m": 5.0, "T_s": 18.0, "stop_px": 0.5,
+                           "stop_heading_px": 3.0}}
+SWEEP_POINTS = {"name": "bench_sweep", "sensing": "points", "plant": "mujoco", "duration_s": 20.0,
+                "start": {"x": 0.8, "z": -2.5, "phi_deg": 10.0},
+                "camera": {"rate_hz": 10.0, "latency_s": 0.1}, "points": {"cloud": "paper"},
+                "controller": {"d23_m": 5.0, "d12_m": 5.0, "T_s": 18.0, "stop_px": 0.5,
+                               "stop_heading_px": 3.0}}
+
+
+def _median(xs: list[float]) -> float:
+    return float(statistics.median(xs)) if xs else float("nan")
+
+
+def machine() -> dict[str, Any]:
+    """Platform, CPU count, Python and package versions, the GL backend and renderer."""
+    import importlib.metadata as md
+
+    versions = {}
+    for pkg in ("epivs-mj", "mujoco", "numpy", "opencv-python-headless", "matplotlib", "dask", "distributed"):
+        try:
+            versions[pkg] = md.version(pkg)
+        except md.PackageNotFoundError:
+            versions[pkg] = None
+    info: dict[str, Any] = {"platform": platform.platform(), "processor": platform.processor() or
+                            platform.machine(), "cpu_count": os.cpu_count(),
+                            "python": platform.python_version(), "versions": versions,
+                            "MUJOCO_GL": os.environ.get("MUJOCO_GL"),
+                            "LP_NUM_THREADS": os.environ.get("LP_NUM_THREADS")}
+    try:
+        from .rendering import select_backend
+
+        info["gl_backend"] = select_backend()
+        info["gl_renderer"] = _gl_renderer(info["gl_backend"])
+    except Exception as exc:  # noqa: BLE001 - report, do not fail the bench
+        info["gl_backend"] = None
+        info["gl_error"] = f"{type(exc).__name__}: {exc}"
+    return info
+
+
+def _gl_renderer(backend: str) -> str | None:
+    """GL_RENDERER of an off-screen context (e.g. 'llvmpipe (LLVM 15.0.7, 256 bits)'), if readable."""
+    try:
+        from .rendering import _context_class
+
+        ctx = _context_class(backend)(16, 16)
+        ctx.make_current()
+        from OpenGL import GL
+
+        name = GL.glGetString(GL.GL_RENDERER)
+        ctx.free()
+        return name.decode() if isinstance(name, bytes) else str(name)
+    except Exception:  # noqa: BLE001
+        return None
+
+
+def _scn(data: dict, **top: Any) -> Scenario:
+    return from_dict({**data, **top}, "bench")
+
+
+def steps_per_second(data: dict, repeats: int) -> dict[str, Any]:
+    """Median control steps per second of whole runs of ``data`` (``loop.run`` into a temp folder)."""
+    from .loop import run
+
+    rates, walls, steps = [], [], 0
+    with tempfile.TemporaryDirectory(prefix="epivs-bench-") as tmp:
+        for r in range(repeats):
+            m = run(_scn(data), Path(tmp) / f"r{r}")
+            steps = m["steps"]
+            walls.append(m["wall_time_s"])
+            rates.append(m["steps"] / m["wall_time_s"])
+    return {"steps": steps, "wall_s": _median(walls), "steps_per_s": _median(rates),
+            "stop_reason": m["stop_reason"]}
+
+
+def bare_costs(repeats: int) -> dict[str, Any]:
+    """MuJoCo physics per 10 Hz control period and one warm onboard frame render (ms)."""
+    from .geometry import Pose
+    from .plant_mujoco import MujocoPlant
+
+    scn = _scn(RENDERED)
+    period = round(1.0 / (scn.camera.rate_hz * scn.sim.timestep_s))
+    plant = MujocoPlant(scn.camera.camera, timestep=scn.sim.timestep_s)
+    out: dict[str, Any] = {"period_steps": period}
+    try:
+        plant.reset(Pose(0.8, -2.5, 0.17))
+        plant.set_command(0.2, 0.05)
+        phys = []
+        for _ in range(max(5, repeats)):
+            t0 = time.perf_counter()
+            plant.step(period)
+            phys.append((time.perf_counter() - t0) * 1e3)
+        out["physics_period_ms"] = _median(phys)
+        try:
+            t0 = time.perf_counter()
+            img = plant.render("onboard")
+            out["render_first_ms"] = (time.perf_counter() - t0) * 1e3
+            rend = []
+            for _ in range(max(5, repeats)):
+                plant.step(period)
+                t0 = time.perf_counter()
+                plant.render("onboard")
+                rend.append((time.perf_counter() - t0) * 1e3)
+            out["render_frame_ms"] = _median(rend)
+            out["frame"] = f"{img.shape[1]}x{img.shape[0]}"
+        except Exception as exc:  # noqa: BLE001
+            out["render_error"] = f"{type(exc).__name__}: {exc}"
+    finally:
+        plant.close()
+    return out
+
+
+@contextlib.contextmanager
+def _timed(obj: Any, name: str, sink: list[float]) -> Iterator[None]:
+    """Time every call of ``obj.name`` into ``sink`` (ms) for the duration of the block."""
+    orig = getattr(obj, name)
+
+    def wrapper(*a: Any, **k: Any) -> Any:
+        t0 = time.perf_counter()
+        try:
+            return orig(*a, **k)
+        finally:
+            sink.append((time.perf_counter() - t0) * 1e3)
+
+    setattr(obj, name, wrapper)
+    try:
+        yield
+    finally:
+        setattr(obj, name, orig)
+
+
+def rendered_loop(repeats: int) -> dict[str, Any]:
+    """Per-stage cost per control period of the rendered loop (ms) and its real-time factor."""
+    import csv
+
+    from . import loop, record
+
+    try:
+        import epivs_mj.rendered  # noqa: F401
+    except Exception as exc:  # noqa: BLE001
+        return {"available": False, "error": f"{type(exc).__name__}: {exc}"}
+    stages: dict[str, list[float]] = {k: [] for k in ("physics", "render", "tracking", "estimation",
+                                                       "control", "recording", "period")}
+    rtf, stop = [], ""
+    with tempfile.TemporaryDirectory(prefix="epivs-bench-") as tmp:
+        for r in range(max(1, min(repeats, 3))):
+            physics: list[float] = []
+            writes: list[float] = []
+            make_plant = loop.make_plant
+
+            def timed_plant(scn: Scenario, _mk: Callable = make_plant, _sink: list = physics) -> Any:
+                plant = _mk(scn)
+                orig = plant.step
+
+                def step(n: int) -> None:
+                    t0 = time.perf_counter()
+                    orig(n)
+                    _sink.append((time.perf_counter() - t0) * 1e3)
+
+                plant.step = step
+                return plant
+
+            loop.make_plant = timed_plant
+            try:
+                with _timed(record.LogWriter, "write", writes):
+                    m = loop.run(_scn(RENDERED), Path(tmp) / f"r{r}")
+            finally:
+                loop.make_plant = make_plant
+            stop = m["stop_reason"]
+            if m["steps"] == 0:
+                return {"available": False, "error": f"{stop}: {m['message']}",
+                        "open_loop": open_loop_stages(repeats)}
+            with open(Path(tmp) / f"r{r}" / "timing.csv") as f:
+                rows = list(csv.DictReader(f))[1:]  # the first period includes the start images
+            per = {k: _median([float(x[c]) for x in rows]) for k, c in
+                   (("render", "render_ms"), ("tracking", "track_ms"), ("estimation", "estimate_ms"),
+                    ("control", "control_ms"))}
+            steps = m["steps"]
+            per["physics"] = sum(physics) / max(1, len(physics))
+            per["recording"] = 2.0 * sum(writes) / max(1, len(writes))  # log.csv + timing.csv rows
+            per["period"] = m["wall_time_s"] * 1e3 / steps
+            for k, v in per.items():
+                stages[k].append(v)
+            rtf.append(m["sim_time_s"] / m["wall_time_s"])
+    med = {k: _median(v) for k, v in stages.items()}
+    period = med.pop("period")
+    return {"available": True, "stop_reason": stop, "stages_ms": med, "period_ms": period,
+            "other_ms": period - sum(med.values()), "real_time_factor": _median(rtf),
+            "render_share": med["render"] / period if period > 0 else None}
+
+
+def open_loop_stages(repeats: int, periods: int = 10) -> dict[str, Any]:
+    """Stage costs (ms) of the rendered pipeline on a scripted drive, when the closed loop cannot run.
+
+    Each period: physics (50 steps), render of the onboard camera, corner tracking
+    (``vision.Tracker.update``) and estimation (F and epipoles of the I1-I2 pair).
+    """
+    import numpy as np
+
+    from .fundamental import pair_epipoles
+    from .geometry import Pose
+    from .plant_mujoco import MujocoPlant
+    from .vision import Tracker, VisionParams, centred
+
+    scn = _scn(RENDERED)
+    cam = scn.camera.camera
+    period = round(1.0 / (scn.camera.rate_hz * scn.sim.timestep_s))
+    plant = MujocoPlant(cam, timestep=scn.sim.timestep_s)
+    t: dict[str, list[float]] = {"physics": [], "render": [], "tracking": [], "estimation": []}
+    try:
+        plant.reset(Pose(0.8, -2.5, 0.17))
+        plant.set_command(0.3, 0.05)
+        tracker = Tracker(VisionParams())
+        tracker.start(plant.render("onboard"))
+        i1 = tracker.positions()
+        for _ in range(periods * max(1, min(repeats, 3))):
+            t0 = time.perf_counter()
+            plant.step(period)
+            t1 = time.perf_counter()
+            img = plant.render("onboard")
+            t2 = time.perf_counter()
+            tracker.update(img)
+            t3 = time.perf_counter()
+            i2 = tracker.positions()
+            common = sorted(i1.keys() & i2.keys())
+            if len(common) >= 8:
+                pa = centred(np.array([i1[i] for i in common]), cam.width, cam.height)
+                pb = centred(np.array([i2[i] for i in common]), cam.width, cam.height)
+                pair_epipoles(pa, pb, scn.vision.estimator, scn.vision.ransac_px)
+            t4 = time.perf_counter()
+            for k, a, b in (("physics", t0, t1), ("render", t1, t2), ("tracking", t2, t3),
+                            ("estimation", t3, t4)):
+                t[k].append((b - a) * 1e3)
+        corners = len(tracker)
+    except Exception as exc:  # noqa: BLE001 - report, do not fail the bench
+        return {"error": f"{type(exc).__name__}: {exc}"}
+    finally:
+        plant.close()
+    med = {k: _median(v) for k, v in t.items()}
+    total = sum(med.values())
+    return {"stages_ms": med, "period_ms": total, "tracked_corners": corners,
+            "real_time_factor": (period * scn.sim.timestep_s * 1e3) / total if total > 0 else None}
+
+
+def sweep_speedup(n_runs: int) -> dict[str, Any]:
+    """Wall time of a sweep of ``n_runs`` points runs on the MuJoCo plant, 1 and 2 workers."""
+    from . import scenario, sweep
+
+    out: dict[str, Any] = {"runs": n_runs}
+    with tempfile.TemporaryDirectory(prefix="epivs-bench-") as tmp:
+        sw = sweep.Sweep(path=Path(tmp) / "bench_sweep.toml", base=Path(tmp) / "base.toml",
+                         name="bench_sweep", base_data=scenario.to_dict(_scn(SWEEP_POINTS)),
+                         grid={"seed": list(range(n_runs))}, sets={"camera.noise_px": 0.2})
+        for workers in (1, 2):
+            t0 = time.perf_counter()
+            rows = sweep.execute(sw, Path(tmp) / f"w{workers}", workers)
+            out[f"wall_s_{workers}_workers"] = time.perf_counter() - t0
+            out[f"converged_{workers}_workers"] = sum(bool(r["converged"]) for r in rows)
+            out[f"run_wall_s_median_{workers}_workers"] = _median(
+                [float(r["wall_time_s"]) for r in rows if r["wall_time_s"] is not None])
+    out["speedup"] = out["wall_s_1_workers"] / out["wall_s_2_workers"]
+    return out
+
+
+def bench(repeats: int = 3, sweep_runs: int = 0) -> dict[str, Any]:
+    """Every measurement of the module, as one JSON-ready dict."""
+    res: dict[str, Any] = {"machine": machine(), "repeats": repeats}
+    res["exact"] = steps_per_second(EXACT, repeats)
+    res["points"] = steps_per_second(POINTS, repeats)
+    res["mujoco"] = bare_costs(repeats)
+    res["rendered"] = rendered_loop(repeats)
+    if sweep_runs > 0:
+        res["sweep"] = sweep_speedup(sweep_runs)
+    res["targets"] = {k: {"target": v} for k, v in TARGETS.items()}
+    res["targets"]["exact_steps_per_s"]["value"] = res["exact"]["steps_per_s"]
+    res["targets"]["points_steps_per_s"]["value"] = res["points"]["steps_per_s"]
+    res["targets"]["sweep_speedup_2_workers"]["value"] = res.get("sweep", {}).get("speedup")
+    for t in res["targets"].values():
+        t["met"] = None if t["value"] is None else bool(t["value"] >= t["target"])
+    return res
+
+
+def _text(res: dict[str, Any]) -> str:
+    m = res["machine"]
+    lines = [f"machine: {m['platform']}, {m['cpu_count']} CPUs, Python {m['python']}",
+             f"GL: {m.get('gl_backend')} ({m.get('gl_renderer') or m.get('gl_error', '?')}), "
+             f"LP_NUM_THREADS={m.get('LP_NUM_THREADS')}",
+             "versions: " + ", ".join(f"{k} {v}" for k, v in m["versions"].items() if v),
+             f"median of {res['repeats']} repeats"]
+    for mode in ("exact", "points"):
+        r = res[mode]
+        lines.append(f"{mode:7s} (kinematic): {r['steps_per_s']:10.0f} control steps/s "
+                     f"({r['steps']} steps in {r['wall_s'] * 1e3:.1f} ms)")
+    mj = res["mujoco"]
+    lines.append(f"mujoco physics per 10 Hz period ({mj['period_steps']} steps): "
+                 f"{mj['physics_period_ms']:.3f} ms")
+    if "render_frame_ms" in mj:
+        lines.append(f"onboard frame {mj['frame']}: {mj['render_frame_ms']:.2f} ms (first, with context: "
+                     f"{mj['render_first_ms']:.1f} ms)")
+    else:
+        lines.append(f"onboard frame: {mj.get('render_error')}")
+    rl = res["rendered"]
+    if rl["available"]:
+        st = ", ".join(f"{k} {v:.2f}" for k, v in rl["stages_ms"].items())
+        lines.append(f"rendered loop per period (ms): {st}; other {rl['other_ms']:.2f}; total "
+                     f"{rl['period_ms']:.2f} (render {100 * rl['render_share']:.0f}%), real-time factor "
+                     f"{rl['real_time_factor']:.2f}")
+    else:
+        lines.append(f"rendered loop: not available ({rl['error']})")
+        ol = rl.get("open_loop", {})
+        if "stages_ms" in ol:
+            st = ", ".join(f"{k} {v:.2f}" for k, v in ol["stages_ms"].items())
+            lines.append(f"  open-loop rendered pipeline per period (ms): {st}; total {ol['period_ms']:.2f}, "
+                         f"real-time factor {ol['real_time_factor']:.2f} ({ol['tracked_corners']} corners)")
+    if "sweep" in res:
+        s = res["sweep"]
+        lines.append(f"sweep of {s['runs']} points runs on mujoco: 1 worker {s['wall_s_1_workers']:.2f} s, "
+                     f"2 workers {s['wall_s_2_workers']:.2f} s, speedup {s['speedup']:.2f}x")
+    for k, t in res["targets"].items():
+        if t["value"] is not None:
+            verdict = "met" if t["met"] else "MISSED"
+            lines.append(f"target {k}: {t['value']:.2f} vs {t['target']:g} -> {verdict}")
+    return "\n".join(lines)
+
+
+def cmd_bench(args: argparse.Namespace) -> int:
+    """``epivs-mj bench``: print the measurements (text, or JSON with ``--json``)."""
+    from .scenario import ScenarioError
+
+    if args.repeats < 1:
+        raise ScenarioError(f"--repeats: must be >= 1, got {args.repeats}")
+    if args.sweep_runs < 0:
+        raise ScenarioError(f"--sweep-runs: must be >= 0, got {args.sweep_runs}")
+    res = bench(args.repeats, args.sweep_runs)
+    print(json.dumps(res, indent=2) if args.json else _text(res))
+    sys.stdout.flush()
+    return 0
+
+
+def add_parser(subparsers: argparse._SubParsersAction) -> argparse.ArgumentParser:
+    """Register ``bench`` on the CLI's subparsers."""
+    p = subparsers.add_parser("bench", help="measure per-stage costs and steps per second")
+    p.add_argument("--json", action="store_true", help="print one JSON object")
+    p.add_argument("--repeats", type=int, default=3, help="repeats of each measurement (median)")
+    p.add_argument("--sweep-runs", type=int, default=0, metavar="N",
+                   help="also time a sweep of N points runs on the mujoco plant, 1 vs 2 workers")
+    p.set_defaults(func=cmd_bench)
+    return p
