@@ -19,8 +19,6 @@ from typing import NamedTuple
 
 import cv2
 import numpy as np
-from scipy.optimize import least_squares
-from scipy.spatial.transform import Rotation
 
 from .geometry import _normalise, epipoles_from_F, fundamental_8point
 
@@ -33,6 +31,9 @@ MIN_POINTS = 8
 #: A pair whose points a homography explains to within this RMS (px) is degenerate for F: a planar
 #: scene, or a baseline too short for the points' noise (pure rotation).
 PLANAR_RMS_PX = 0.25
+
+#: Most Gauss-Newton steps of ``refine_sampson`` (it converges in 2-4 from the 8-point fit).
+GN_ITERATIONS = 8
 
 
 class PairEstimate(NamedTuple):
@@ -70,31 +71,84 @@ def estimate_F(pa: np.ndarray, pb: np.ndarray, method: str = "8point",
 
 
 def sampson_errors(F: np.ndarray, pa: np.ndarray, pb: np.ndarray) -> np.ndarray:
-    """(N,) signed Sampson distances of correspondences to F (first-order geometric error, px)."""
+    """(N,) signed Sampson distances of correspondences to F (first-order geometric error, px).
+
+    ``F`` may also be a stack (K, 3, 3): the result is then (K, N)."""
     xa = np.column_stack([pa, np.ones(len(pa))])
     xb = np.column_stack([pb, np.ones(len(pb))])
-    fa, fb = xa @ F.T, xb @ F
-    return np.sum(xb * fa, axis=1) / np.sqrt(fa[:, 0] ** 2 + fa[:, 1] ** 2 + fb[:, 0] ** 2 + fb[:, 1] ** 2)
+    fa = xa @ np.swapaxes(F, -1, -2)  # rows F x_a
+    fb = xb @ F  # rows F^T x_b
+    num = np.sum(xb * fa, axis=-1)
+    return num / np.sqrt(fa[..., 0] ** 2 + fa[..., 1] ** 2 + fb[..., 0] ** 2 + fb[..., 1] ** 2)
+
+
+def _rotations(r: np.ndarray) -> np.ndarray:
+    """Rotation matrices (..., 3, 3) of rotation vectors (..., 3) (Rodrigues' formula)."""
+    theta = np.linalg.norm(r, axis=-1)[..., None, None]
+    k = np.zeros(r.shape[:-1] + (3, 3))
+    k[..., 0, 1], k[..., 0, 2], k[..., 1, 2] = -r[..., 2], r[..., 1], -r[..., 0]
+    k = k - np.swapaxes(k, -1, -2)
+    with np.errstate(invalid="ignore", divide="ignore"):
+        a = np.where(theta > 1e-12, np.sin(theta) / theta, 1.0)
+        b = np.where(theta > 1e-12, (1.0 - np.cos(theta)) / theta**2, 0.5)
+    return np.eye(3) + a * k + b * (k @ k)
 
 
 def refine_sampson(F: np.ndarray, pa: np.ndarray, pb: np.ndarray) -> np.ndarray:
     """F refined from ``F`` to the least sum of squared Sampson errors (H&Z sec. 11.4.3).
 
     Rank 2 is kept by the parametrisation F = U diag(1, s, 0) V^T, U and V perturbed by rotation
-    vectors (7 parameters), in Hartley-normalised coordinates; Levenberg-Marquardt from ``F``."""
+    vectors (7 parameters), in Hartley-normalised coordinates; damped Gauss-Newton from ``F`` with
+    the analytic derivative of the Sampson error with respect to F."""
     Ta, qa = _normalise(pa)
     Tb, qb = _normalise(pb)
     G = np.linalg.inv(Tb).T @ F @ np.linalg.inv(Ta)
     U, S, Vt = np.linalg.svd(G)
     U, V = U * np.sign(np.linalg.det(U)), Vt.T * np.sign(np.linalg.det(Vt))
 
-    def make(x: np.ndarray) -> np.ndarray:
-        ru, rv = Rotation.from_rotvec(x[:3]).as_matrix(), Rotation.from_rotvec(x[3:6]).as_matrix()
-        return (U @ ru) @ np.diag([1.0, x[6], 0.0]) @ (V @ rv).T
+    def make(x: np.ndarray) -> np.ndarray:  # x (..., 7) -> F (..., 3, 3)
+        d = np.zeros(x.shape[:-1] + (3, 3))
+        d[..., 0, 0], d[..., 1, 1] = 1.0, x[..., 6]
+        return (U @ _rotations(x[..., :3])) @ d @ np.swapaxes(V @ _rotations(x[..., 3:6]), -1, -2)
 
-    x0 = np.r_[np.zeros(6), S[1] / S[0]]
-    res = least_squares(lambda x: sampson_errors(make(x), qa, qb), x0, method="lm")
-    out = Tb.T @ make(res.x) @ Ta
+    xa = np.column_stack([qa, np.ones(len(qa))])
+    xb = np.column_stack([qb, np.ones(len(qb))])
+    outer = (xb[:, :, None] * xa[:, None, :]).reshape(-1, 9)  # d(x_b^T F x_a) / dF, row-major
+    h = 1e-7
+
+    def jac(x: np.ndarray) -> np.ndarray:
+        """d(Sampson) / dx = d(Sampson) / dF (analytic, N x 9) @ dF / dx (forward differences)."""
+        f0 = make(x)
+        dfdx = ((make(x + h * np.eye(7)) - f0) / h).reshape(7, 9).T  # (9, 7)
+        fa, fb = xa @ f0.T, xb @ f0  # F x_a, F^T x_b
+        e = np.sum(xb * fa, axis=1)
+        g = fa[:, 0] ** 2 + fa[:, 1] ** 2 + fb[:, 0] ** 2 + fb[:, 1] ** 2
+        dg = np.zeros((len(e), 3, 3))  # dg / dF_ij
+        dg[:, :2, :] = 2.0 * fa[:, :2, None] * xa[:, None, :]
+        dg[:, :, :2] += 2.0 * xb[:, :, None] * fb[:, None, :2]
+        dr = outer / np.sqrt(g)[:, None] - (e / (2.0 * g**1.5))[:, None] * dg.reshape(-1, 9)
+        return dr @ dfdx
+
+    # Gauss-Newton from a good start (the 8-point fit of the inliers): a few steps, each kept only
+    # if it lowers the cost (then halved, at most 4 times).
+    x = np.r_[np.zeros(6), S[1] / S[0]]
+    r = sampson_errors(make(x), qa, qb)
+    cost = float(r @ r)
+    for _ in range(GN_ITERATIONS):
+        step = np.linalg.lstsq(jac(x), -r, rcond=None)[0]
+        for _ in range(5):
+            x1 = x + step
+            r1 = sampson_errors(make(x1), qa, qb)
+            if float(r1 @ r1) < cost:
+                break
+            step = 0.5 * step
+        else:
+            break
+        converged = cost - float(r1 @ r1) < 1e-12 * cost
+        x, r, cost = x1, r1, float(r1 @ r1)
+        if converged:
+            break
+    out = Tb.T @ make(x) @ Ta
     return out / np.linalg.norm(out)
 
 

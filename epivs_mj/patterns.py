@@ -222,36 +222,49 @@ def _colour_grids() -> tuple[np.ndarray, ...]:
 
     windows = [(k, r, c) for k, g in enumerate(grids)
                for r in range(g.shape[0] - 1) for c in range(g.shape[1] - 1)]
-    counts: dict[int, int] = {}
-    for k, r, c in windows:
-        key = code(grids[k], r, c)
-        counts[key] = counts.get(key, 0) + 1
+    index = {w: i for i, w in enumerate(windows)}
+    keys = [code(grids[k], r, c) for k, r, c in windows]  # current code of each window
+    holders: dict[int, set[int]] = {}  # code -> windows that have it
+    for i, key in enumerate(keys):
+        holders.setdefault(key, set()).add(i)
+    shared = np.array([len(holders[key]) > 1 for key in keys])  # kept in step with holders
 
-    def touching(k: int, r: int, c: int) -> list[tuple[int, int]]:
+    def move(i: int, key: int) -> None:
+        """Window i changes its code to ``key``: update holders and the shared flags."""
+        old = keys[i]
+        holders[old].discard(i)
+        for j in holders[old]:
+            shared[j] = len(holders[old]) > 1
+        keys[i] = key
+        holders.setdefault(key, set()).add(i)
+        for j in holders[key]:
+            shared[j] = len(holders[key]) > 1
+        shared[i] = len(holders[key]) > 1
+
+    def touching(k: int, r: int, c: int) -> list[int]:
         g = grids[k]
-        return [(r - i, c - j) for i in (0, 1) for j in (0, 1)
+        return [index[(k, r - i, c - j)] for i in (0, 1) for j in (0, 1)
                 if 0 <= r - i < g.shape[0] - 1 and 0 <= c - j < g.shape[1] - 1]
 
     for _ in range(100000):
-        bad = [w for w in windows if counts[code(grids[w[0]], w[1], w[2])] > 1]
-        if not bad:
+        bad = np.flatnonzero(shared)  # windows (in order) whose code another window shares
+        if not len(bad):
             return tuple(grids)
-        k, r, c = bad[int(rng.integers(len(bad)))]
+        k, r, c = windows[bad[int(rng.integers(len(bad)))]]
         g = grids[k]
         r, c = r + int(rng.integers(0, 2)), c + int(rng.integers(0, 2))
         wins = touching(k, r, c)
-        for wr, wc in wins:
-            counts[code(g, wr, wc)] -= 1
         options = range(nd) if g[r, c] < nd else range(nd, n)
         scores = []
         for colour in options:
             g[r, c] = colour
-            scores.append(sum(counts.get(code(g, wr, wc), 0) for wr, wc in wins))
+            # windows outside ``wins`` that already hold each resulting code
+            scores.append(sum(len(holders.get(code(g, *windows[i][1:]), set()) - set(wins))
+                              for i in wins))
         best = [o for o, s in zip(options, scores, strict=True) if s == min(scores)]
         g[r, c] = best[int(rng.integers(len(best)))]
-        for wr, wc in wins:
-            key = code(g, wr, wc)
-            counts[key] = counts.get(key, 0) + 1
+        for i in wins:
+            move(i, code(g, *windows[i][1:]))
     raise RuntimeError("no unique corner coding found")  # pragma: no cover
 
 

@@ -146,8 +146,11 @@ class VisionSpec:
     ransac_px: float = _f(1.0, "inlier threshold of magsac / ransac (px)", gt=0.0)
     min_corners: int = _f(30, "fewest correspondences a pair may have before it is invalid; the run "
                           "stops when the current image tracks fewer", ge=8)
-    lk_window_px: int = _f(21, "Lucas-Kanade window size (px)", ge=5)
+    lk_window_px: int = _f(11, "Lucas-Kanade window size (px)", ge=5)
     lk_levels: int = _f(3, "Lucas-Kanade pyramid levels", ge=0, le=8)
+    redetect_every: int = _f(3, "frames between re-detections and re-identifications of the corners "
+                             "(lost ones come back, slipped tracks go); the frames between are "
+                             "tracked only", ge=1)
     fb_max_px: float = _f(0.5, "forward-backward tracking error above which a track is dropped (px)",
                           gt=0.0)
     max_jump_px: float = _f(200.0, "an epipole that moves more than this in one period (far from the "

@@ -46,13 +46,14 @@ class VisionParams:
     quality: float = 0.02  # goodFeaturesToTrack quality level (fraction of the best response)
     min_distance: float = 5.0
     subpix_half: int = 5  # cornerSubPix half window, (2 h + 1)^2 px (5: 0.10 px median, 3: 0.12)
-    lk_window_px: int = 21
+    lk_window_px: int = 11
     lk_levels: int = 3
     fb_max_px: float = 0.5
     colour_tol: float = 0.15  # largest RGB residual (in [0, 1]) of a square colour classification
     min_gain: float = 0.5  # shading of the palette colours the classifier accepts (MuJoCo lighting)
     max_gain: float = 1.2
     max_gain_ratio: float = 1.15  # largest ratio of the gains of the 4 squares around one corner
+    redetect_every: int = 1  # frames between re-detections / re-identifications (1 = every frame)
 
 
 def gray(rgb: np.ndarray) -> np.ndarray:
@@ -233,7 +234,8 @@ class Tracker:
     ``start`` detects and identifies; ``update`` tracks with pyramidal Lucas-Kanade
     (``cv2.calcOpticalFlowPyrLK``), re-refines each track to the saddle (no drift), drops tracks
     whose forward-backward error exceeds ``fb_max_px`` or whose id is re-detected elsewhere, then
-    adds re-detected, re-identified corners that are not tracked.
+    adds re-detected, re-identified corners that are not tracked (re-detection every
+    ``redetect_every`` frames; the frames between are tracked only).
     """
 
     def __init__(self, prm: VisionParams = VisionParams()):
@@ -241,6 +243,7 @@ class Tracker:
         self.ids = np.empty(0, dtype=int)
         self.pts = np.empty((0, 2), np.float32)
         self._gray: np.ndarray | None = None
+        self._frame = 0
         self.dropped_fb = 0
         self.dropped_id = 0
         self.added = 0
@@ -278,6 +281,10 @@ class Tracker:
             good &= (p1[:, 0] >= 0) & (p1[:, 0] <= wid - 1) & (p1[:, 1] >= 0) & (p1[:, 1] <= hgt - 1)
             self.dropped_fb += int((~good).sum())
             ids, pts = ids[good], refine(g, p1[good], prm.subpix_half)
+        self._frame += 1
+        if self._frame % prm.redetect_every:  # tracking only this frame
+            self.ids, self.pts, self._gray = ids, pts.astype(np.float32), g
+            return
         det = detect_corners(g, prm)
         did = identify(rgb, det, prm)
         # Re-identification of every track against this frame's detections: a track whose id is
