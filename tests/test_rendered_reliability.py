@@ -1,0 +1,77 @@
+"""The rendered loop as a user meets it: determinism, interruption, starts without patterns, faults."""
+
+import json
+import signal
+import subprocess
+import sys
+import time
+
+import pytest
+from conftest import ROOT, SCENARIOS
+
+from epivs_mj import loop, scenario
+
+LAB = SCENARIOS / "rendered" / "lab_direct.toml"
+
+
+@pytest.fixture(scope="module", autouse=True)
+def _backend():
+    from epivs_mj.rendering import RenderBackendError, select_backend
+
+    try:
+        select_backend()
+    except RenderBackendError as exc:  # pragma: no cover - depends on the machine
+        pytest.skip(str(exc))
+
+
+def test_same_rendered_scenario_and_seed_give_identical_logs(tmp_path):
+    """Image noise, LK, MAGSAC and the physics: byte-identical log.csv run to run."""
+    over = ["duration_s=2.5", "camera.noise_px=0.3"]
+    for name in ("a", "b"):
+        loop.run(scenario.load(LAB, over), tmp_path / name)
+    a, b = ((tmp_path / n / "log.csv").read_bytes() for n in ("a", "b"))
+    assert a == b and a.count(b"\n") >= 26
+    loop.run(scenario.load(LAB, [*over, "seed=7"]), tmp_path / "c")
+    assert (tmp_path / "c" / "log.csv").read_bytes() != a  # the seed drives the noise
+
+
+def test_start_that_sees_no_patterns_exits_2_with_one_line(cli, tmp_path):
+    r = cli("run", str(LAB), "--out", str(tmp_path / "o"), "--set", "start.phi_deg=85.0")
+    assert r.returncode == 2, r.stderr
+    assert r.stderr.count("\n") == 1 and "Traceback" not in r.stderr
+    assert r.stderr.startswith("epivs-mj: error: ") and "identified corners" in r.stderr
+
+
+def test_interrupted_rendered_run_keeps_its_rows(tmp_path):
+    out = tmp_path / "run"
+    p = subprocess.Popen([sys.executable, "-m", "epivs_mj", "run", str(LAB), "--out", str(out),
+                          "--quiet", "--no-plots"], cwd=ROOT, stdout=subprocess.PIPE,
+                         stderr=subprocess.PIPE, text=True)
+    log = out / "log.csv"
+    deadline = time.time() + 120
+    while time.time() < deadline and (not log.exists() or log.read_text().count("\n") < 12):
+        time.sleep(0.1)
+    p.send_signal(signal.SIGINT)
+    _, err = p.communicate(timeout=120)
+    assert p.returncode == 130, err
+    m = json.loads((out / "metrics.json").read_text())
+    assert m["stop_reason"] == "interrupted" and not m["converged"]
+    lines = log.read_text().splitlines()
+    assert len(lines) == m["steps"] + 2 and len(lines) >= 12 and lines[-1].split(",")[9] == "final"
+    assert "Traceback" not in err
+
+
+def test_patterns_occluded_mid_run_stop_with_lost_features(tmp_path):
+    m = loop.run(scenario.load(LAB, ["faults.occlusion_box=[0.0, 0.0, 1.0, 1.0]",
+                                     "faults.occlusion_window_s=[1.0, 30.0]"]), tmp_path)
+    assert m["stop_reason"] == "lost_features" and not m["converged"]
+    assert 1.0 <= m["sim_time_s"] < 2.5
+    assert (tmp_path / "log.csv").read_text().count("\n") >= 11
+
+
+def test_partial_occlusion_still_converges(tmp_path):
+    """A quarter of the image hidden for 3 s: tracks there are lost, re-found after, the run ends well."""
+    m = loop.run(scenario.load(LAB, ["faults.occlusion_box=[0.0, 0.0, 0.25, 1.0]",
+                                     "faults.occlusion_window_s=[2.0, 5.0]"]), tmp_path)
+    assert m["converged"], m["message"]
+    assert m["final_error"]["position_m"] <= 0.03
