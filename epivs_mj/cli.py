@@ -60,7 +60,10 @@ def cmd_run(args: argparse.Namespace) -> int:
 
     scn = load(args.scenario, args.set)
     check_runnable(scn, Path(args.scenario).name)
+    if args.video_fps is not None and not args.video_fps > 0.0:
+        raise BadInput(f"--video-fps: must be > 0, got {args.video_fps:g}")
     out = _prepare_out(args.out)
+    video = out / "video.mp4" if args.video else None
     progress = None
     bar = None
     if not args.quiet and sys.stderr.isatty():
@@ -74,7 +77,7 @@ def cmd_run(args: argparse.Namespace) -> int:
 
     t0 = time.perf_counter()
     with _Signals() as sig:
-        metrics = run(scn, out, should_stop=sig, progress=progress)
+        metrics = run(scn, out, should_stop=sig, progress=progress, video=video, video_fps=args.video_fps)
     if bar is not None:
         bar.close()
     if not args.no_plots and metrics["steps"] > 0:
@@ -127,6 +130,11 @@ def build_parser() -> argparse.ArgumentParser:
     r.add_argument("--no-plots", action="store_true", help="do not write plots/ at the end")
     r.add_argument("--plot-format", action="append", default=None, choices=("png", "svg", "pdf"),
                    help="plot file format (repeatable; default png)")
+    r.add_argument("--video", action="store_true",
+                   help="also write video.mp4: onboard view with corners and epipoles, external view "
+                   "with the path, one frame per control period (H.264)")
+    r.add_argument("--video-fps", type=float, default=None, metavar="FPS",
+                   help="frame rate of video.mp4 (default: camera.rate_hz, i.e. real time)")
     r.set_defaults(func=cmd_run)
 
     pl = sub.add_parser("plot", help="rebuild a run's plots/ from its log.csv")

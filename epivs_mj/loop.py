@@ -89,11 +89,14 @@ class Run:
     """One run of a scenario; ``execute`` returns the metrics and leaves files in ``out_dir``."""
 
     def __init__(self, scn: Scenario, out_dir: Path, *, should_stop: Callable[[], bool] | None = None,
-                 progress: Callable[[float], None] | None = None):
+                 progress: Callable[[float], None] | None = None, video: Path | None = None,
+                 video_fps: float | None = None):
         self.scn = scn
         self.out = Path(out_dir)
         self.should_stop = should_stop or (lambda: False)
         self.progress = progress
+        self.video_path, self.video_fps = video, video_fps  # epivs_mj.video.RunVideo, if wanted
+        self.video = None
         self.rows = 0
 
     def execute(self) -> dict:
@@ -121,6 +124,8 @@ class Run:
                 self._final_row(log, plant, stats)
             log.close()
             self._timing.close()
+            if self.video is not None:  # however the run ended: the frames so far, a finished file
+                self.video.close()
             if plant is not None:
                 plant.close()
         metrics = stats.metrics(scn, reason, message, time.perf_counter() - wall0)
@@ -143,6 +148,11 @@ class Run:
         f = scn.faults
         occ = Occlusion(f.occlusion_box, f.occlusion_window_s, scn.camera.width, scn.camera.height)
         sensing.occlusion = plant.occlusion = None if occ.empty else occ
+        if self.video_path is not None:
+            from .video import RunVideo
+
+            self.video = RunVideo(self.video_path, self.video_fps or scn.camera.rate_hz,
+                                  scn.camera.camera, start, plant, sensing)
         frng = np.random.default_rng([scn.seed, 1])  # faults draw apart from the image noise
         jitter = round(f.latency_jitter_s / dt)
         ctrl = EpipolarSMC(gains_of(scn))
@@ -171,6 +181,8 @@ class Run:
                 sensing.store_aligned()
                 stats.t_step2 = t
             self._row(log, t, plant, cmd, reading, e13, e31, control_ms, stats)
+            if self.video is not None:
+                self.video.record(t, plant.pose(), cmd, reading)
             if cmd.mode == "depth_e22ar" and stats.t_e22ar is None:
                 stats.t_e22ar = t
             if cmd.stop:

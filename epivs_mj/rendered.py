@@ -42,7 +42,8 @@ cv2.setNumThreads(1)
 def params_of(scn: Scenario) -> VisionParams:
     """Corner pipeline settings from the scenario's ``[vision]``."""
     v = scn.vision
-    return VisionParams(lk_window_px=v.lk_window_px, lk_levels=v.lk_levels, fb_max_px=v.fb_max_px)
+    return VisionParams(lk_window_px=v.lk_window_px, lk_levels=v.lk_levels, fb_max_px=v.fb_max_px,
+                        redetect_every=v.redetect_every)
 
 
 class RenderedSensing:
@@ -136,6 +137,7 @@ class RenderedSensing:
         del c2
         t0 = time.perf_counter()
         img = self._render()
+        self.last_image = img  # the current image I2, kept for run videos (epivs_mj.video)
         t1 = time.perf_counter()
         self.tracker.update(img)
         t2 = time.perf_counter()
