@@ -150,10 +150,11 @@ def build_parser() -> argparse.ArgumentParser:
     c.add_argument("--set", action="append", default=[], metavar="KEY=VALUE")
     c.set_defaults(func=cmd_check)
 
-    from . import bench, sweep
+    from . import bench, reproduce, sweep
 
     sweep.add_parser(sub)
     bench.add_parser(sub)
+    reproduce.add_parser(sub)
     return p
 
 

@@ -105,7 +105,7 @@ def _legend(ax: Axes, loc: str = "best") -> None:
         ax.legend(loc=loc, fontsize=8)
 
 
-class _Run:
+class RunLog:
     """The data of one run folder, split into control periods and the final row."""
 
     def __init__(self, run_dir: Path):
@@ -163,7 +163,7 @@ def _glyph(x: float, z: float, phi: float, size: float) -> np.ndarray:
     return np.array([tip, back_l, back_r])
 
 
-def _plot_path(r: _Run, ax: Axes) -> None:
+def plot_path(r: RunLog, ax: Axes) -> None:
     """x-z path with robot glyphs, start and target (Fig. 5)."""
     x, z, phi = r.pose_all()
     ok = np.isfinite(x) & np.isfinite(z)
@@ -196,7 +196,7 @@ def _plot_path(r: _Run, ax: Axes) -> None:
     _legend(ax)
 
 
-def _vlines(r: _Run, ax: Axes, switches: bool = False) -> None:
+def _vlines(r: RunLog, ax: Axes, switches: bool = False) -> None:
     """Vertical lines at the step switch (and, if asked, at the decoupling/bounded changes)."""
     if switches:
         for k, ts in enumerate(r.mode_switches()):
@@ -206,7 +206,7 @@ def _vlines(r: _Run, ax: Axes, switches: bool = False) -> None:
         ax.axvline(t2, color="k", ls="--", lw=1.0, label=f"step 2 ({t2:.1f} s)")
 
 
-def _plot_state(r: _Run, axes: list[Axes]) -> None:
+def plot_state(r: RunLog, axes: list[Axes]) -> None:
     """x, z (m) and phi (deg) against t (Fig. 6a)."""
     t = r.t_all()
     x, z, phi = r.pose_all()
@@ -222,7 +222,7 @@ def _plot_state(r: _Run, axes: list[Axes]) -> None:
     axes[-1].set_xlabel("t (s)")
 
 
-def _plot_velocities(r: _Run, axes: list[Axes]) -> None:
+def plot_velocities(r: RunLog, axes: list[Axes]) -> None:
     """v and w against t with the unsaturated commands lightly (Fig. 6b)."""
     t = r.t
     for ax, name, unit in ((axes[0], "v", "m/s"), (axes[1], "w", "rad/s")):
@@ -261,7 +261,7 @@ def _robust_ylim(ax: Axes, ref: np.ndarray, data: np.ndarray) -> None:
                 ha="right", va="bottom", fontsize=7, color="0.3")
 
 
-def _plot_epipoles_step1(r: _Run, axes: list[Axes]) -> None:
+def plot_epipoles_step1(r: RunLog, axes: list[Axes]) -> None:
     """e23 and e32 with their references, step switch and mode changes (Fig. 8d)."""
     step = r.c("step")
     s1 = step == 1
@@ -295,7 +295,7 @@ def _clip_outliers(ax: Axes, y: np.ndarray) -> None:
                 transform=ax.transAxes, ha="right", va="bottom", fontsize=7, color="0.3")
 
 
-def _plot_epipoles_step2(r: _Run, axes: list[Axes]) -> None:
+def plot_epipoles_step2(r: RunLog, axes: list[Axes]) -> None:
     """e12 - e13, e21 - e31 and e22ar over step 2 (Fig. 8e)."""
     s2 = r.c("step") == 2
     if not s2.any():
@@ -327,7 +327,7 @@ def _plot_epipoles_step2(r: _Run, axes: list[Axes]) -> None:
     axes[-1].set_xlabel("t (s)")
 
 
-def _plot_features(r: _Run, ax: Axes) -> None:
+def plot_features(r: RunLog, ax: Axes) -> None:
     """Correspondences and inliers per image pair against t."""
     any_data = False
     for k, pair in enumerate(("12", "23", "22ar")):
@@ -350,7 +350,7 @@ def _plot_features(r: _Run, ax: Axes) -> None:
     ax.grid(True, alpha=0.3)
 
 
-def _plot_timing(r: _Run, ax: Axes) -> None:
+def plot_timing(r: RunLog, ax: Axes) -> None:
     """Wall-clock stage costs per control period (stacked)."""
     tm = r.timing
     n = len(tm.get("t", ()))
@@ -380,17 +380,17 @@ def _figure(nrows: int, height: float) -> tuple[Figure, list[Axes]]:
 def make_plots(run_dir: Path, formats: tuple[str, ...] = ("png",)) -> list[Path]:
     """Write the figures of the run in ``run_dir`` into ``run_dir/plots``; returns the paths written."""
     run_dir = Path(run_dir)
-    r = _Run(run_dir)
+    r = RunLog(run_dir)
     out = run_dir / "plots"
     out.mkdir(parents=True, exist_ok=True)
     specs: list[tuple[str, int, float, str, Callable[[list[Axes]], None]]] = [
-        ("path", 1, 7.0, "x-z path (Fig. 5)", lambda a: _plot_path(r, a[0])),
-        ("state", 3, 7.0, "state (Fig. 6a)", lambda a: _plot_state(r, a)),
-        ("velocities", 2, 5.5, "velocities (Fig. 6b)", lambda a: _plot_velocities(r, a)),
-        ("epipoles_step1", 2, 5.5, "epipoles e23, e32 (Fig. 8d)", lambda a: _plot_epipoles_step1(r, a)),
-        ("epipoles_step2", 3, 7.0, "step-2 epipoles (Fig. 8e)", lambda a: _plot_epipoles_step2(r, a)),
-        ("features", 1, 4.5, "correspondences and inliers", lambda a: _plot_features(r, a[0])),
-        ("timing", 1, 4.5, "stage costs per period", lambda a: _plot_timing(r, a[0])),
+        ("path", 1, 7.0, "x-z path (Fig. 5)", lambda a: plot_path(r, a[0])),
+        ("state", 3, 7.0, "state (Fig. 6a)", lambda a: plot_state(r, a)),
+        ("velocities", 2, 5.5, "velocities (Fig. 6b)", lambda a: plot_velocities(r, a)),
+        ("epipoles_step1", 2, 5.5, "epipoles e23, e32 (Fig. 8d)", lambda a: plot_epipoles_step1(r, a)),
+        ("epipoles_step2", 3, 7.0, "step-2 epipoles (Fig. 8e)", lambda a: plot_epipoles_step2(r, a)),
+        ("features", 1, 4.5, "correspondences and inliers", lambda a: plot_features(r, a[0])),
+        ("timing", 1, 4.5, "stage costs per period", lambda a: plot_timing(r, a[0])),
     ]
     written: list[Path] = []
     for name, nrows, height, what, draw in specs:
