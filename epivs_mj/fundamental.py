@@ -152,13 +152,31 @@ def refine_sampson(F: np.ndarray, pa: np.ndarray, pb: np.ndarray) -> np.ndarray:
     return out / np.linalg.norm(out)
 
 
+#: ``homography_rms`` fits at most this many correspondences (an even stride through them): the
+#: degeneracy guard needs the RMS, not the best homography, and costs O(N).
+HOMOGRAPHY_POINTS = 200
+
+
 def homography_rms(pa: np.ndarray, pb: np.ndarray) -> float:
-    """RMS transfer error (px) of the least-squares homography pa -> pb; inf if none fits."""
-    H, _ = cv2.findHomography(np.asarray(pa, np.float64), np.asarray(pb, np.float64), 0)
-    if H is None:
+    """RMS transfer error (px) of the algebraic least-squares homography pa -> pb (normalised DLT,
+    H&Z alg. 4.2); inf if none fits."""
+    stride = max(1, len(pa) // HOMOGRAPHY_POINTS)
+    pa, pb = np.asarray(pa, np.float64)[::stride], np.asarray(pb, np.float64)[::stride]
+    if len(pa) < 4:
         return math.inf
-    q = cv2.perspectiveTransform(np.asarray(pa, np.float64).reshape(-1, 1, 2), H).reshape(-1, 2)
-    return float(np.sqrt(np.mean(np.sum((q - pb) ** 2, axis=1))))
+    Ta, qa = _normalise(pa)
+    Tb, qb = _normalise(pb)
+    x, y = qa[:, 0:1], qa[:, 1:2]
+    u, v = qb[:, 0:1], qb[:, 1:2]
+    one, zero = np.ones_like(x), np.zeros_like(x)
+    A = np.vstack([np.hstack([x, y, one, zero, zero, zero, -u * x, -u * y, -u]),
+                   np.hstack([zero, zero, zero, x, y, one, -v * x, -v * y, -v])])
+    H = np.linalg.inv(Tb) @ np.linalg.svd(A, full_matrices=False)[2][-1].reshape(3, 3) @ Ta
+    q = np.column_stack([pa, np.ones(len(pa))]) @ H.T
+    with np.errstate(divide="ignore", invalid="ignore"):
+        err = q[:, :2] / q[:, 2:] - pb
+    rms = float(np.sqrt(np.mean(np.sum(err**2, axis=1))))
+    return rms if math.isfinite(rms) else math.inf
 
 
 def pair_epipoles(pa: np.ndarray, pb: np.ndarray, method: str = "8point",
