@@ -20,7 +20,7 @@ from typing import NamedTuple
 import cv2
 import numpy as np
 
-from .geometry import _normalise, epipoles_from_F, fundamental_8point
+from .geometry import epipoles_from_F, fundamental_8point, hartley_normalise
 
 #: Estimators by name: the paper's plain 8-point, and robust schemes refined on their inliers.
 METHODS = {"8point": cv2.FM_8POINT, "magsac": cv2.USAC_MAGSAC, "ransac": cv2.FM_RANSAC,
@@ -60,7 +60,10 @@ def estimate_F(pa: np.ndarray, pb: np.ndarray, method: str = "8point",
     if method == "8point":
         F, mask = fundamental_8point(pa, pb), None
     else:
-        F, mask = cv2.findFundamentalMat(pa, pb, METHODS[method], ransac_px, 0.999)
+        try:
+            F, mask = cv2.findFundamentalMat(pa, pb, METHODS[method], ransac_px, 0.999)
+        except cv2.error:  # USAC asserts on some degenerate samples instead of returning None
+            return None, None
         if F is not None and F.shape == (3, 3) and mask is not None:
             inl = mask.ravel().astype(bool)
             if inl.sum() >= MIN_POINTS:  # refit on the inliers: 8-point, then least Sampson error
@@ -100,8 +103,8 @@ def refine_sampson(F: np.ndarray, pa: np.ndarray, pb: np.ndarray) -> np.ndarray:
     Rank 2 is kept by the parametrisation F = U diag(1, s, 0) V^T, U and V perturbed by rotation
     vectors (7 parameters), in Hartley-normalised coordinates; damped Gauss-Newton from ``F`` with
     the analytic derivative of the Sampson error with respect to F."""
-    Ta, qa = _normalise(pa)
-    Tb, qb = _normalise(pb)
+    Ta, qa = hartley_normalise(pa)
+    Tb, qb = hartley_normalise(pb)
     G = np.linalg.inv(Tb).T @ F @ np.linalg.inv(Ta)
     U, S, Vt = np.linalg.svd(G)
     U, V = U * np.sign(np.linalg.det(U)), Vt.T * np.sign(np.linalg.det(Vt))
@@ -164,8 +167,8 @@ def homography_rms(pa: np.ndarray, pb: np.ndarray) -> float:
     pa, pb = np.asarray(pa, np.float64)[::stride], np.asarray(pb, np.float64)[::stride]
     if len(pa) < 4:
         return math.inf
-    Ta, qa = _normalise(pa)
-    Tb, qb = _normalise(pb)
+    Ta, qa = hartley_normalise(pa)
+    Tb, qb = hartley_normalise(pb)
     x, y = qa[:, 0:1], qa[:, 1:2]
     u, v = qb[:, 0:1], qb[:, 1:2]
     one, zero = np.ones_like(x), np.zeros_like(x)

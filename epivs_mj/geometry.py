@@ -219,8 +219,8 @@ def fundamental_8point(pa: np.ndarray, pb: np.ndarray) -> np.ndarray:
     to zero mean and RMS distance sqrt(2), solve the linear system by SVD, enforce rank 2, undo the
     normalisation. Float64 throughout (OpenCV's 8-point loses ~1e-5 px on exact points).
     """
-    Ta, qa = _normalise(pa)
-    Tb, qb = _normalise(pb)
+    Ta, qa = hartley_normalise(pa)
+    Tb, qb = hartley_normalise(pb)
     A = np.column_stack([qb[:, [0]] * qa, qb[:, [0]], qb[:, [1]] * qa, qb[:, [1]], qa,
                          np.ones(len(qa))])
     # Column order: b_x a_x, b_x a_y, b_x, b_y a_x, b_y a_y, b_y, a_x, a_y, 1 -> F row-major.
@@ -231,7 +231,8 @@ def fundamental_8point(pa: np.ndarray, pb: np.ndarray) -> np.ndarray:
     return F / np.linalg.norm(F)
 
 
-def _normalise(p: np.ndarray) -> tuple[np.ndarray, np.ndarray]:
+def hartley_normalise(p: np.ndarray) -> tuple[np.ndarray, np.ndarray]:
+    """Hartley normalisation (H&Z sec. 4.4.4): (T, p') with p' = T p of zero mean and RMS distance sqrt 2."""
     p = np.asarray(p, dtype=float)
     c = p.mean(axis=0)
     rms = math.sqrt(np.mean(np.sum((p - c) ** 2, axis=1)))
