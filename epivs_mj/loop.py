@@ -118,7 +118,8 @@ class Run:
         except AlignedStartError as exc:
             reason, message = "aligned_start", str(exc)
         except Exception as exc:  # noqa: BLE001 - a run never ends in a traceback; say what happened
-            reason, message = "error", f"{type(exc).__name__}: {exc}"
+            first = (str(exc).strip().splitlines() or [""])[0]  # one line (OpenCV's span several)
+            reason, message = "error", f"{type(exc).__name__}: {first}"
         finally:
             if plant is not None and self.rows > 0:
                 self._final_row(log, plant, stats)
