@@ -148,7 +148,7 @@ class VisionSpec:
                           "stops when the current image tracks fewer", ge=8)
     lk_window_px: int = _f(11, "Lucas-Kanade window size (px)", ge=5)
     lk_levels: int = _f(3, "Lucas-Kanade pyramid levels", ge=0, le=8)
-    redetect_every: int = _f(3, "frames between re-detections and re-identifications of the corners "
+    redetect_every: int = _f(1, "frames between re-detections and re-identifications of the corners "
                              "(lost ones come back, slipped tracks go); the frames between are "
                              "tracked only", ge=1)
     fb_max_px: float = _f(0.5, "forward-backward tracking error above which a track is dropped (px)",
