@@ -290,6 +290,17 @@ def _code_index() -> dict[tuple[int, int, int, int], int]:
     return {tuple(int(v) for v in code): i for i, code in enumerate(corner_codes())}
 
 
+@cache
+def code_table() -> np.ndarray:
+    """(P^4,) int: corner id of every code (TL, TR, BL, BR palette indices, key ((TL P + TR) P + BL)
+    P + BR with P = len(PALETTE)), -1 for codes not in use; ``corner_of_code`` vectorised."""
+    n = len(PALETTE)
+    table = np.full(n**4, -1, dtype=int)
+    c = corner_codes()
+    table[((c[:, 0] * n + c[:, 1]) * n + c[:, 2]) * n + c[:, 3]] = np.arange(len(c))
+    return table
+
+
 def corner_of_code(code: tuple[int, int, int, int]) -> int | None:
     """Row of ``pattern_corners()`` with this code (palette indices TL, TR, BL, BR), or None."""
     return _code_index().get(tuple(int(v) for v in code))

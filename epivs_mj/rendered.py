@@ -22,6 +22,7 @@ and a short ``Reading.problem``; the controller holds its command on NaN. Fewer 
 from __future__ import annotations
 
 import math
+import os
 import time
 
 import cv2
@@ -35,8 +36,10 @@ from .vision import Tracker, VisionParams, centred, detect_identified
 
 NAN = math.nan
 
-# One OpenCV thread: identical numbers run to run, and no contention with the renderer on 2 cores.
-cv2.setNumThreads(1)
+# OpenCV takes as many threads as Mesa's llvmpipe (LP_NUM_THREADS, which sweeps with several workers
+# set to 1; 2 otherwise): the stages run one after the other, and LK, corner detection and
+# refinement split over points, so the numbers are the same with 1 or 2 threads (log.csv identical).
+cv2.setNumThreads(int(os.environ.get("LP_NUM_THREADS", "2")))
 
 
 def params_of(scn: Scenario) -> VisionParams:

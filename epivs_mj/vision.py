@@ -5,7 +5,7 @@ and Lucas-Kanade tracking from frame to frame. OpenCV lives here (and in ``funda
   (``cornerSubPix``) on a grey image; the checkerboard saddles are strong responses.
 * ``identify``: each corner's code is the palette colours of its 4 neighbouring squares (see
   ``patterns``), sampled at the square centres along the local grid directions (found from the
-  neighbouring corners) and looked up with ``patterns.corner_of_code``. Images are matched by these
+  neighbouring corners) and looked up in ``patterns.code_table``. Images are matched by these
   identities, never by nearest neighbour.
 * ``Tracker``: id -> position, pyramidal Lucas-Kanade with a forward-backward check, sub-pixel
   re-refinement, and re-detection / re-identification of lost corners every frame.
@@ -153,7 +153,7 @@ def identify(rgb: np.ndarray, pts: np.ndarray, prm: VisionParams = VisionParams(
     The 4 squares around a corner (top-left, top-right, bottom-left, bottom-right) are sampled at
     their centres p +- h/2 +- v/2 (``grid_vectors``) and classified (``classify``); the diagonal
     that is darker must hold dark-palette colours, the other light ones (checkerboard parity); the
-    4-tuple is looked up with ``patterns.corner_of_code``. Corners whose code is unknown, whose
+    4-tuple is looked up in ``patterns.code_table``. Corners whose code is unknown, whose
     colours fit badly, or whose identity is claimed by two corners are -1.
     """
     n = len(pts)
@@ -178,21 +178,23 @@ def identify(rgb: np.ndarray, pts: np.ndarray, prm: VisionParams = VisionParams(
     # T-junctions with the grey frame, which is white at half the gain).
     spread = np.fmax.reduce(gain, axis=1) / np.fmin.reduce(gain, axis=1)  # NaN-ignoring
     ok &= spread < prm.max_gain_ratio
-    for i in np.flatnonzero(ok):
-        k = patterns.corner_of_code(tuple(idx[i]))
-        if k is not None:
-            ids[i] = k
+    n_pal = len(patterns.PALETTE)
+    key = ((idx[:, 0] * n_pal + idx[:, 1]) * n_pal + idx[:, 2]) * n_pal + idx[:, 3]
+    ids[ok] = patterns.code_table()[key[ok]]
     uniq, counts = np.unique(ids[ids >= 0], return_counts=True)
     ids[np.isin(ids, uniq[counts > 1])] = -1
     return _neighbour_consistent(p, h, v, ids)
 
 
 @cache
-def _grid_index() -> tuple[dict[tuple[int, int, int], int], np.ndarray]:
-    """{(board, row, col): corner id} and the (N, 3) (board, row, col) of each corner id."""
+def _grid_index() -> tuple[np.ndarray, np.ndarray]:
+    """(boards, rows + 2, cols + 2) corner id at (board, row + 1, col + 1), -2 where there is none
+    (a margin of one all round), and the (N, 3) (board, row, col) of each corner id."""
     c = patterns.corner_ids()
     brc = np.column_stack((c.board, c.row, c.col))
-    return {tuple(int(x) for x in t): i for i, t in enumerate(brc)}, brc
+    grid = np.full((len(patterns.BOARDS), brc[:, 1].max() + 3, brc[:, 2].max() + 3), -2, dtype=int)
+    grid[brc[:, 0], brc[:, 1] + 1, brc[:, 2] + 1] = np.arange(len(brc))
+    return grid, brc
 
 
 def _neighbour_consistent(p: np.ndarray, h: np.ndarray, v: np.ndarray, ids: np.ndarray) -> np.ndarray:
@@ -206,17 +208,15 @@ def _neighbour_consistent(p: np.ndarray, h: np.ndarray, v: np.ndarray, ids: np.n
     cand = np.flatnonzero(ids >= 0)
     if len(cand) == 0:
         return out
-    index, brc = _grid_index()
+    grid, brc = _grid_index()
     tree = cKDTree(p)
-    step = (np.hypot(h[cand, 0], h[cand, 1]) + np.hypot(v[cand, 0], v[cand, 1]))[:, None] / 2.0
+    step = (np.hypot(h[cand, 0], h[cand, 1]) + np.hypot(v[cand, 0], v[cand, 1])) / 2.0
     agree = np.zeros(len(cand), dtype=bool)
+    b, r, c = brc[ids[cand]].T
     for vec, dr, dc in ((h, 0, 1), (-h, 0, -1), (v, 1, 0), (-v, -1, 0)):
         dist, j = tree.query(p[cand] + vec[cand], k=1)
-        near = dist < step[:, 0] / 3.0
-        b, r, c = brc[ids[cand]].T
-        want = np.array([index.get((int(bb), int(rr) + dr, int(cc) + dc), -2)
-                         for bb, rr, cc in zip(b, r, c, strict=True)])
-        agree |= near & (ids[j] == want)
+        want = grid[b, r + dr + 1, c + dc + 1]
+        agree |= (dist < step / 3.0) & (ids[j] == want)
     out[cand[~agree]] = -1
     return out
 
@@ -290,9 +290,10 @@ class Tracker:
         # Re-identification of every track against this frame's detections: a track whose id is
         # re-detected elsewhere, or that sits on a detection identified as another corner, has
         # slipped (typically by one square): drop it (the detection re-enters under its own id).
-        found = {int(i): det[j] for j, i in enumerate(did) if i >= 0}
-        keep = np.array([i not in found or np.hypot(*(found[i] - q)) <= _SAME_PX
-                         for i, q in zip(ids.tolist(), pts, strict=True)], dtype=bool)
+        at = np.full(len(patterns.corner_ids().board), -1)  # corner id -> index in det, -1 if not
+        at[did[did >= 0]] = np.flatnonzero(did >= 0)
+        j = at[ids]
+        keep = (j < 0) | (np.hypot(*(det[np.maximum(j, 0)] - pts).T) <= _SAME_PX)
         if len(det) and len(pts):
             dist, j = cKDTree(det).query(pts, k=1)
             other = (dist <= _SAME_PX) & (did[j] >= 0) & (did[j] != ids)
