@@ -13,6 +13,7 @@ import sys
 import time
 from pathlib import Path
 
+from . import record
 from .scenario import ScenarioError, check_runnable, keys_markdown, load
 
 EXIT_CONVERGED, EXIT_NOT_CONVERGED, EXIT_BAD_INPUT = 0, 1, 2
@@ -43,18 +44,6 @@ class _Signals:
         return self.signum is not None
 
 
-def _prepare_out(out: str) -> Path:
-    path = Path(out)
-    try:
-        path.mkdir(parents=True, exist_ok=True)
-        probe = path / ".write-test"
-        probe.write_text("")
-        probe.unlink()
-    except OSError as exc:
-        raise BadInput(f"{out}: output folder cannot be written ({exc.strerror or exc})") from None
-    return path
-
-
 def cmd_run(args: argparse.Namespace) -> int:
     from .loop import run
 
@@ -62,7 +51,7 @@ def cmd_run(args: argparse.Namespace) -> int:
     check_runnable(scn, Path(args.scenario).name)
     if args.video_fps is not None and not args.video_fps > 0.0:
         raise BadInput(f"--video-fps: must be > 0, got {args.video_fps:g}")
-    out = _prepare_out(args.out)
+    out = record.prepare_out(args.out)
     video = out / "video.mp4" if args.video else None
     progress = None
     bar = None
@@ -163,7 +152,7 @@ def main(argv: list[str] | None = None) -> int:
     args = parser.parse_args(argv)
     try:
         return args.func(args)
-    except (ScenarioError, BadInput) as exc:
+    except (ScenarioError, BadInput, record.OutputFolderError) as exc:
         print(f"epivs-mj: error: {exc}", file=sys.stderr)
         return EXIT_BAD_INPUT
     except KeyboardInterrupt:

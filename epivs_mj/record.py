@@ -89,3 +89,20 @@ def write_json(path: Path, data: dict) -> None:
         return v
 
     write_atomic(path, json.dumps(clean(data), indent=2, sort_keys=False) + "\n")
+
+
+class OutputFolderError(ValueError):
+    """An output folder that cannot be created or written (a user error: exit 2)."""
+
+
+def prepare_out(out: str | Path, sub: str = "") -> Path:
+    """Create the output folder ``out`` (and ``out/sub``) and check that it can be written."""
+    path = Path(out)
+    try:
+        (path / sub).mkdir(parents=True, exist_ok=True)
+        probe = path / ".write-test"
+        probe.write_text("")
+        probe.unlink()
+    except OSError as exc:
+        raise OutputFolderError(f"{out}: output folder cannot be written ({exc.strerror or exc})") from None
+    return path

@@ -162,6 +162,9 @@ def _fig7_name(f: float) -> str:
     return f"fig7_focal_{f:g}mm"
 
 
+_FIG5_ROTATE = ("\"the robot starts with sign(e23) = sign(e32) and e23 is controlled to change its sign, "
+                "which results in the initial rotation\" (and reaches the target)")
+
 ENTRIES: tuple[Entry, ...] = (
     Entry("fig5_case1_direct", "fig5", "paper/fig5_case1_direct.toml",
           f"\"The case 1 is a direct motion toward the target\"; {_FIG5_GOAL}", "Sec. 5.1.1, Fig. 5",
@@ -171,12 +174,10 @@ ENTRIES: tuple[Entry, ...] = (
           "controller, and then, the robot is driven to the target\"", "Sec. 5.1.1, Fig. 5",
           0.01, 0.5, ("bounded_start",)),
     Entry("fig5_case3_rotate", "fig5", "paper/fig5_case3_rotate.toml",
-          "\"the robot starts with sign(e23) = sign(e32) and e23 is controlled to change its sign, "
-          "which results in the initial rotation\" (and reaches the target)", "Sec. 5.1.1, Figs. 5-6",
+          _FIG5_ROTATE, "Sec. 5.1.1, Figs. 5-6",
           0.01, 0.5, ("same_signs_then_flip",)),
     Entry("fig5_case4_rotate", "fig5", "paper/fig5_case4_rotate.toml",
-          "\"the robot starts with sign(e23) = sign(e32) and e23 is controlled to change its sign, "
-          "which results in the initial rotation\" (and reaches the target)", "Sec. 5.1.1, Fig. 5",
+          _FIG5_ROTATE, "Sec. 5.1.1, Fig. 5",
           0.01, 0.5, ("same_signs_then_flip",)),
     *(Entry(_fig7_name(f), "fig7", "paper/fig7_focal.toml", _FIG7, "Sec. 5.1.2, Fig. 7", 0.01, 0.5,
             overrides=(f"camera.focal_mm={f!r}",)) for f in FIG7_FOCALS_MM),
@@ -620,18 +621,6 @@ def combined_figures(outcomes: list[Outcome], out: Path) -> list[Path]:
 # --- command line --------------------------------------------------------------------------------
 
 
-def _prepare_out(out: str) -> Path:
-    path = Path(out)
-    try:
-        path.mkdir(parents=True, exist_ok=True)
-        probe = path / ".write-test"
-        probe.write_text("")
-        probe.unlink()
-    except OSError as exc:
-        raise ScenarioError(f"{out}: output folder cannot be written ({exc.strerror or exc})") from None
-    return path
-
-
 def cmd_reproduce(args: argparse.Namespace) -> int:
     """``epivs-mj reproduce``: 0 every run met its statement, 1 otherwise; bad input raises ScenarioError."""
     workers = getattr(args, "workers", None)
@@ -640,7 +629,7 @@ def cmd_reproduce(args: argparse.Namespace) -> int:
         raise ScenarioError(f"--workers: must be >= 1, got {workers}")
     entries = select(getattr(args, "only", None))
     scns = {e.name: scenario_of(e) for e in entries}
-    out = _prepare_out(args.out)
+    out = record.prepare_out(args.out)
     quiet = bool(getattr(args, "quiet", False))
     env = {"LP_NUM_THREADS": "1"} if workers > 1 else {}
     for k, v in env.items():

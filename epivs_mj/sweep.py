@@ -589,18 +589,6 @@ def plot(sw: Sweep, rows: list[dict], out: Path) -> list[Path]:
 # --- command line ----------------------------------------------------------------------------------
 
 
-def _prepare_out(out: str) -> Path:
-    path = Path(out)
-    try:
-        (path / "runs").mkdir(parents=True, exist_ok=True)
-        probe = path / ".write-test"
-        probe.write_text("")
-        probe.unlink()
-    except OSError as exc:
-        raise ScenarioError(f"{out}: output folder cannot be written ({exc.strerror or exc})") from None
-    return path
-
-
 def summary(rows: list[dict], wall: float, resumed: int) -> str:
     """One line: runs, converged, failed, median final error, wall time."""
     import statistics
@@ -621,7 +609,7 @@ def cmd_sweep(args: argparse.Namespace) -> int:
     if args.workers is not None and args.workers < 1:
         raise ScenarioError(f"--workers: must be >= 1, got {args.workers}")
     workers = args.workers or os.cpu_count() or 1
-    out = _prepare_out(args.out)
+    out = record.prepare_out(args.out, "runs")
     record.write_atomic(out / "sweep.toml", Path(args.sweep).read_text())
     n_jobs = math.prod(len(v) for v in sw.grid.values()) * (sw.random.n if sw.random else 1) * sw.repeats
     from tqdm import tqdm
