@@ -5,7 +5,8 @@ effect ``latency_s`` later, advance the plant a whole number of timesteps. Every
 of ``log.csv``; a last row holds the final state. The run ends with a named ``stop_reason``:
 ``converged`` (the law's stop condition |e12 - e13| < stop_px), ``timeout``, ``aligned_start``,
 ``too_few_features``, ``degenerate_geometry``, ``invalid_epipole``, ``left_workspace``,
-``physics_warning``, ``interrupted`` or ``error``.
+``physics_warning``, ``interrupted``, ``error``, or ``stopped_short`` (the law's stop condition met
+while the current image is still far from the target image, see ``controller.stop_image_px``).
 """
 
 from __future__ import annotations
@@ -187,6 +188,11 @@ class Run:
             if cmd.mode == "depth_e22ar" and stats.t_e22ar is None:
                 stats.t_e22ar = t
             if cmd.stop:
+                lim = scn.controller.stop_image_px
+                if lim > 0.0 and math.isfinite(reading.match23_px) and reading.match23_px > lim:
+                    return ("stopped_short", f"the law's stop condition holds, but the current image "
+                            f"is {reading.match23_px:.1f} px RMS from the target image "
+                            f"(> controller.stop_image_px = {lim:g})")
                 return "converged", "|e12 - e13| below controller.stop_px"
             holds = holds + 1 if cmd.mode == "hold" else 0
             if holds >= max_hold:
@@ -232,7 +238,7 @@ class Run:
             "wl_cmd": wl_c, "wr_cmd": wr_c, "wl": wl, "wr": wr,
             "n12": reading.n12, "n23": reading.n23, "n22ar": reading.n22ar,
             "inliers12": reading.inliers12, "inliers23": reading.inliers23,
-            "inliers22ar": reading.inliers22ar,
+            "inliers22ar": reading.inliers22ar, "match23_px": reading.match23_px,
         })
         self._timing.write({"t": t, "render_ms": reading.render_ms, "track_ms": reading.track_ms,
                             "estimate_ms": reading.estimate_ms, "control_ms": control_ms})

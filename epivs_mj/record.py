@@ -17,7 +17,7 @@ COLUMNS = (
     "t", "x", "z", "phi", "v", "w", "v_raw", "w_raw", "step", "mode",
     "e13", "e31", "e23", "e32", "e12", "e21", "e22ar", "e2ar2", "e23_ref", "e32_ref",
     "wl_cmd", "wr_cmd", "wl", "wr",
-    "n12", "n23", "n22ar", "inliers12", "inliers23", "inliers22ar",
+    "n12", "n23", "n22ar", "inliers12", "inliers23", "inliers22ar", "match23_px",
 )
 
 #: timing.csv columns: wall-clock stage costs per control period (ms). Kept out of log.csv so that

@@ -31,7 +31,7 @@ import numpy as np
 from .fundamental import PLANAR_RMS_PX, PairEstimate, pair_epipoles
 from .geometry import TARGET, Pose
 from .scenario import Scenario
-from .sensing import Reading, SensingFailure
+from .sensing import Reading, SensingFailure, rms_distance
 from .vision import Tracker, VisionParams, centred, detect_identified
 
 NAN = math.nan
@@ -159,9 +159,12 @@ class RenderedSensing:
         problems = [f"I2-I3: {p23.reason}" if not p23.valid else "",
                     f"I1-I2: {p12.reason}" if not p12.valid else "",
                     f"I2-I2ar: {par.reason}" if par is not None and not par.valid else ""]
+        common = sorted(self._i2.keys() & self._i3.keys())
+        match = (rms_distance([self._i2[i] for i in common], [self._i3[i] for i in common])
+                 if common else NAN)
         r = Reading(
             e23=p23.e_ab, e32=p23.e_ba, e12=p12.e_ab, e21=p12.e_ba,
-            n12=p12.n, n23=p23.n, inliers12=p12.inliers, inliers23=p23.inliers,
+            n12=p12.n, n23=p23.n, inliers12=p12.inliers, inliers23=p23.inliers, match23_px=match,
             render_ms=(t1 - t0) * 1e3, track_ms=(t2 - t1) * 1e3, estimate_ms=(t3 - t2) * 1e3,
             problem="; ".join(p for p in problems if p),
         )

@@ -44,6 +44,11 @@ def paper_points() -> np.ndarray:
     return np.vstack(planes)
 
 
+def rms_distance(pa: np.ndarray, pb: np.ndarray) -> float:
+    """RMS of the distances between corresponding image points (N, 2) (px)."""
+    return float(np.sqrt(np.mean(np.sum((np.asarray(pa) - np.asarray(pb)) ** 2, axis=1))))
+
+
 class Reading(NamedTuple):
     """What one control period measured (pixels; NaN where not measured) and what it cost (ms)."""
 
@@ -59,6 +64,9 @@ class Reading(NamedTuple):
     inliers12: int = 0
     inliers23: int = 0
     inliers22ar: int = 0
+    #: RMS distance (px) between the current image's points and the same points in the target image
+    #: I3: near 0 only at the target (the arrival check of ``controller.stop_image_px``).
+    match23_px: float = NAN
     render_ms: float = 0.0
     track_ms: float = 0.0
     estimate_ms: float = 0.0
@@ -185,10 +193,12 @@ class PointsSensing:
         par = self._pair(self._i2, self._ar) if self._ar is not None else INVALID
         t2 = time.perf_counter()
         problem = "" if p23.valid else f"I2-I3: {p23.reason}"
+        both = self._i2[1] & self._i3[1]
+        match = rms_distance(self._i2[0][both], self._i3[0][both]) if both.any() else NAN
         return Reading(
             e23=p23.e_ab, e32=p23.e_ba, e12=p12.e_ab, e21=p12.e_ba, e22ar=par.e_ab, e2ar2=par.e_ba,
             n12=p12.n, n23=p23.n, n22ar=par.n,
-            inliers12=p12.inliers, inliers23=p23.inliers, inliers22ar=par.inliers,
+            inliers12=p12.inliers, inliers23=p23.inliers, inliers22ar=par.inliers, match23_px=match,
             render_ms=(t1 - t0) * 1e3, estimate_ms=(t2 - t1) * 1e3, problem=problem,
         )
 
