@@ -293,8 +293,9 @@ class Tracker:
         at = np.full(len(patterns.corner_ids().board), -1)  # corner id -> index in det, -1 if not
         at[did[did >= 0]] = np.flatnonzero(did >= 0)
         j = at[ids]
-        keep = (j < 0) | (np.hypot(*(det[np.maximum(j, 0)] - pts).T) <= _SAME_PX)
+        keep = j < 0
         if len(det) and len(pts):
+            keep |= np.hypot(*(det[np.maximum(j, 0)] - pts).T) <= _SAME_PX
             dist, j = cKDTree(det).query(pts, k=1)
             other = (dist <= _SAME_PX) & (did[j] >= 0) & (did[j] != ids)
             keep &= ~other

@@ -198,3 +198,15 @@ def test_rendered_closed_loop_converges(tmp_path):
     assert m["stop_reason"] == "converged", m["message"]
     assert m["final_error"]["position_m"] <= 0.03
     assert m["final_error"]["heading_deg"] <= 1.0
+
+
+def test_tracker_keeps_its_tracks_when_detection_finds_nothing(plant, monkeypatch):
+    """Re-detection that finds no corner (glare, blur) never raises and drops no good track."""
+    plant.reset(Pose(0.8, -2.5, math.radians(10.0)))
+    img = plant.render()
+    tr = vision.Tracker()
+    tr.start(img)
+    n = len(tr)
+    monkeypatch.setattr(vision, "detect_corners", lambda g, prm=None: np.empty((0, 2), np.float32))
+    tr.update(img)
+    assert len(tr) == n > 200
