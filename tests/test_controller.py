@@ -171,3 +171,18 @@ def test_triangle_ratios_refuse_a_collinear_triangle():
     c1 = Pose(1.0, -3.0, 0.3)
     assert c.triangle_ratios(epipole(c1, TARGET, ALPHA), epipole(TARGET, c1, ALPHA), math.nan,
                              epipole(TARGET, c1, ALPHA), ALPHA) is None
+
+
+@pytest.mark.parametrize("frac,step,mode", [(1.0, 1, "hold"), (0.7, 2, "depth_e21")])
+def test_step2_early_when_i2_i3_is_unmeasurable_late_in_step1(frac, step, mode):
+    """Late in step 1 (t >= step2_early_frac T) a NaN e23/e32 with usable e12/e21 starts step 2
+    (storing I2ar; e23 unusable, so w from e21) instead of holding; before that, and always with
+    the paper's 1.0, the command is held."""
+    ctl = c.EpipolarSMC(c.Gains(T=10.0, step2_early_frac=frac))
+    ctl.reset(e13=-60.0, e31=-30.0, e23_0=-40.0, e32_0=-120.0)
+    ctl(0.0, c.Measured(-40.0, -120.0, math.nan, math.nan))
+    lost = c.Measured(math.nan, math.nan, -55.0, -20.0)
+    assert ctl(6.9, lost).mode == "hold"
+    cmd = ctl(8.0, lost)
+    assert (cmd.step, cmd.mode) == (step, mode)
+    assert cmd.store_aligned == (step == 2)
