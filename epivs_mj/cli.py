@@ -73,7 +73,8 @@ def cmd_run(args: argparse.Namespace) -> int:
         from .plots import make_plots
 
         make_plots(out, tuple(args.plot_format or ["png"]))
-    if metrics["stop_reason"] in ("too_few_features", "aligned_start") and metrics["steps"] == 0:
+    if metrics["stop_reason"] in ("too_few_features", "aligned_start", "degenerate_geometry") and \
+            metrics["steps"] == 0:  # the start itself is unusable: bad input
         print(f"epivs-mj: error: {args.scenario}: {metrics['message']}", file=sys.stderr)
         return EXIT_BAD_INPUT
     if not args.quiet:

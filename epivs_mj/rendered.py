@@ -129,6 +129,12 @@ class RenderedSensing:
                     f"vision.min_corners = {self.min_n}: the patterns are not in view")
         self._i3 = self._measured(i3)
         self._i1 = self._measured(self.tracker.positions())
+        shared = len(self._i1.keys() & self._i3.keys())
+        if shared < self.min_n:
+            raise SensingFailure(
+                "too_few_features", f"the initial image I1 shares {shared} identified corners with "
+                f"the target image I3, fewer than vision.min_corners = {self.min_n}: the patterns "
+                "that the target sees are out of view from this start")
         p13 = self._pair("13", self._i1, self._i3)
         if not p13.valid:
             raise SensingFailure("degenerate_geometry", f"I1-I3 ({p13.n} correspondences): "

@@ -42,6 +42,15 @@ def test_start_that_sees_no_patterns_exits_2_with_one_line(cli, tmp_path):
     assert r.stderr.startswith("epivs-mj: error: ") and "identified corners" in r.stderr
 
 
+def test_start_that_sees_none_of_the_targets_corners_exits_2(cli, tmp_path):
+    """(-1.5, -1.2) looking 20 deg beyond the bearing sees a wing only, which the target image does
+    not: refused at the start with one line, not a run that fails."""
+    r = cli("run", str(LAB), "--out", str(tmp_path / "o"), "--set", "start.x=-1.5",
+            "--set", "start.z=-1.2", "--set", "start.phi_deg=-71.34")
+    assert r.returncode == 2, r.stderr
+    assert r.stderr.count("\n") == 1 and "shares 0 identified corners" in r.stderr
+
+
 def test_interrupted_rendered_run_keeps_its_rows(tmp_path):
     out = tmp_path / "run"
     p = subprocess.Popen([sys.executable, "-m", "epivs_mj", "run", str(LAB), "--out", str(out),
