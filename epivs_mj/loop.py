@@ -74,7 +74,8 @@ def make_sensing(scn: Scenario, plant: Plant, rng: np.random.Generator) -> Sensi
     """The sensing the scenario names."""
     cam = scn.camera.camera
     if scn.sensing == "exact":
-        return ExactSensing(cam, scn.camera.noise_px, rng)
+        points = point_cloud(scn) if scn.controller.stop_image_px > 0.0 else None
+        return ExactSensing(cam, scn.camera.noise_px, rng, points)
     if scn.sensing == "points":
         return PointsSensing(cam, point_cloud(scn), scn.camera.noise_px, rng)
     from .rendered import RenderedSensing
@@ -189,9 +190,12 @@ class Run:
                 stats.t_e22ar = t
             if cmd.stop:
                 lim = scn.controller.stop_image_px
-                if lim > 0.0 and math.isfinite(reading.match23_px) and reading.match23_px > lim:
+                match = reading.match23_px
+                if lim > 0.0 and not math.isfinite(match) and hasattr(sensing, "target_match_px"):
+                    match = sensing.target_match_px()  # exact sensing: from the scene's points
+                if lim > 0.0 and math.isfinite(match) and match > lim:
                     return ("stopped_short", f"the law's stop condition holds, but the current image "
-                            f"is {reading.match23_px:.1f} px RMS from the target image "
+                            f"is {match:.1f} px RMS from the target image "
                             f"(> controller.stop_image_px = {lim:g})")
                 return "converged", "|e12 - e13| below controller.stop_px"
             holds = holds + 1 if cmd.mode == "hold" else 0

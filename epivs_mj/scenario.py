@@ -113,8 +113,9 @@ class ControllerSpec:
                                 "below this (px)", gt=0.0)
     stop_image_px: float = _f(0.0, "arrival check: when the law's stop condition holds but the current "
                               "image's points lie more than this RMS from the same points in the "
-                              "target image (px), the run ends stopped_short instead of converged "
-                              "(0 = off, the paper)", ge=0.0)
+                              "target image (px; exact sensing: the scene's points through the true "
+                              "camera), the run ends stopped_short instead of converged (0 = off, "
+                              "the paper)", ge=0.0)
     step2_early_frac: float = _f(1.0, "step 2 may start from this fraction of T_s on when e23, e32 "
                                  "are not measurable (I2-I3 without parallax near C3) but e12, e21 "
                                  "are (1 = never early, the paper)", gt=0.0, le=1.0)

@@ -97,7 +97,10 @@ class Sensing(Protocol):
 class ExactSensing:
     """Eqs. (3)-(5) at the true poses: alpha of the true camera, its principal point offset."""
 
-    def __init__(self, camera: Camera, noise_px: float = 0.0, rng: np.random.Generator | None = None):
+    def __init__(self, camera: Camera, noise_px: float = 0.0, rng: np.random.Generator | None = None,
+                 points: np.ndarray | None = None):
+        self.camera = camera
+        self.scene_points = points  # for ``target_match_px`` only (no image is made of them)
         self.alpha = camera.alpha
         self.x0 = camera.principal_px[0]
         self.noise = noise_px
@@ -132,6 +135,17 @@ class ExactSensing:
 
     def store_aligned(self) -> None:
         self._ar = self._c2
+
+    def target_match_px(self) -> float:
+        """RMS distance (px) between the scene's points seen from the current pose and from the
+        target (the noiseless pinhole images; NaN without points or common points). Computed on
+        demand, at the law's stop, so that exact sensing keeps its per-period cost."""
+        if self.scene_points is None or self._c2 is None:
+            return NAN
+        ua, va = self.camera.project(self._c2, self.scene_points)
+        ub, vb = self.camera.project(TARGET, self.scene_points)
+        both = va & vb
+        return rms_distance(ua[both], ub[both]) if both.any() else NAN
 
 
 class PointsSensing:
