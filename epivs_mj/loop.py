@@ -190,10 +190,8 @@ class Run:
                 stats.t_e22ar = t
             if cmd.stop:
                 lim = scn.controller.stop_image_px
-                match = reading.match23_px
-                if lim > 0.0 and not math.isfinite(match) and hasattr(sensing, "target_match_px"):
-                    match = sensing.target_match_px()  # exact sensing: from the scene's points
-                if lim > 0.0 and math.isfinite(match) and match > lim:
+                match = sensing.target_match_px() if lim > 0.0 else math.nan
+                if math.isfinite(match) and match > lim:
                     return ("stopped_short", f"the law's stop condition holds, but the current image "
                             f"is {match:.1f} px RMS from the target image "
                             f"(> controller.stop_image_px = {lim:g})")

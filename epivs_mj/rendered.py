@@ -76,6 +76,7 @@ class RenderedSensing:
         self._i2: dict[int, np.ndarray] = {}
         self._last: dict[str, tuple[float, float]] = {}
         self._first = False
+        self._match = NAN
 
     # -- helpers -----------------------------------------------------------------------------
 
@@ -165,9 +166,9 @@ class RenderedSensing:
         problems = [f"I2-I3: {p23.reason}" if not p23.valid else "",
                     f"I1-I2: {p12.reason}" if not p12.valid else "",
                     f"I2-I2ar: {par.reason}" if par is not None and not par.valid else ""]
-        common = sorted(self._i2.keys() & self._i3.keys())
-        match = (rms_distance([self._i2[i] for i in common], [self._i3[i] for i in common])
-                 if common else NAN)
+        common = self._i2.keys() & self._i3.keys()
+        match = self._match = (rms_distance([self._i2[i] for i in common],
+                                            [self._i3[i] for i in common]) if common else NAN)
         r = Reading(
             e23=p23.e_ab, e32=p23.e_ba, e12=p12.e_ab, e21=p12.e_ba,
             n12=p12.n, n23=p23.n, inliers12=p12.inliers, inliers23=p23.inliers, match23_px=match,
@@ -182,3 +183,7 @@ class RenderedSensing:
         """Keep the current image's (noisy) corners as I2ar (end of step 1, eq. 22)."""
         self._ar = dict(self._i2)
         self._last.pop("22ar", None)
+
+    def target_match_px(self) -> float:
+        """The ``match23_px`` of the last ``measure``."""
+        return self._match

@@ -93,6 +93,10 @@ class Sensing(Protocol):
     def store_aligned(self) -> None:
         """Keep the last current image as I2ar (end of step 1, eq. 22)."""
 
+    def target_match_px(self) -> float:
+        """RMS distance (px) between the current image's points and the same points in the target
+        image I3, NaN where it cannot be known (the arrival check of ``controller.stop_image_px``)."""
+
 
 class ExactSensing:
     """Eqs. (3)-(5) at the true poses: alpha of the true camera, its principal point offset."""
@@ -169,6 +173,7 @@ class PointsSensing:
         self.min_points = max(8, min_points)
         self.occlusion = None  # a faults.Occlusion, set by the loop
         self._i1 = self._i3 = self._i2 = self._ar = None
+        self._match = NAN
 
     def image(self, pose: Pose) -> tuple[np.ndarray, np.ndarray]:
         """Noisy image points (N, 2) and their visibility mask at ``pose``."""
@@ -208,7 +213,7 @@ class PointsSensing:
         t2 = time.perf_counter()
         problem = "" if p23.valid else f"I2-I3: {p23.reason}"
         both = self._i2[1] & self._i3[1]
-        match = rms_distance(self._i2[0][both], self._i3[0][both]) if both.any() else NAN
+        match = self._match = rms_distance(self._i2[0][both], self._i3[0][both]) if both.any() else NAN
         return Reading(
             e23=p23.e_ab, e32=p23.e_ba, e12=p12.e_ab, e21=p12.e_ba, e22ar=par.e_ab, e2ar2=par.e_ba,
             n12=p12.n, n23=p23.n, n22ar=par.n,
@@ -218,3 +223,7 @@ class PointsSensing:
 
     def store_aligned(self) -> None:
         self._ar = self._i2
+
+    def target_match_px(self) -> float:
+        """The ``match23_px`` of the last ``measure``."""
+        return self._match
