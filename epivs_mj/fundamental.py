@@ -74,15 +74,11 @@ def estimate_F(pa: np.ndarray, pb: np.ndarray, method: str = "8point",
 
 
 def sampson_errors(F: np.ndarray, pa: np.ndarray, pb: np.ndarray) -> np.ndarray:
-    """(N,) signed Sampson distances of correspondences to F (first-order geometric error, px).
-
-    ``F`` may also be a stack (K, 3, 3): the result is then (K, N)."""
+    """(N,) signed Sampson distances of correspondences to F (first-order geometric error, px)."""
     xa = np.column_stack([pa, np.ones(len(pa))])
     xb = np.column_stack([pb, np.ones(len(pb))])
-    fa = xa @ np.swapaxes(F, -1, -2)  # rows F x_a
-    fb = xb @ F  # rows F^T x_b
-    num = np.sum(xb * fa, axis=-1)
-    return num / np.sqrt(fa[..., 0] ** 2 + fa[..., 1] ** 2 + fb[..., 0] ** 2 + fb[..., 1] ** 2)
+    fa, fb = xa @ F.T, xb @ F  # rows F x_a, F^T x_b
+    return np.sum(xb * fa, axis=1) / np.sqrt(fa[:, 0] ** 2 + fa[:, 1] ** 2 + fb[:, 0] ** 2 + fb[:, 1] ** 2)
 
 
 def _rotations(r: np.ndarray) -> np.ndarray:
