@@ -24,10 +24,11 @@ target's view that never occlude one another, wherever the robot is:
   yawed +-45 deg, their inner edges 3 cm beyond the far board's ends, running 3.36 m outward and
   toward the robot (down to z ~ 2.2 m): they fill the view of a robot that looks far to the side.
 
-From the target the image holds ~370 corners of ``far`` (upper half) and ~50 of the near panels
-(lower half); a pair of views 1 m apart is far from any homography (tens of px RMS toward the
-target). Squares are 0.14 m on the far boards (>= 9.5 px from the farthest workspace pose) and
-0.07 m on the near board (>= 8 px from there).
+From the target the image holds 385 corners of ``far`` (upper half) and 56 of the near panels
+(lower half); a pair of views 1 m apart is far from any homography (7-20 px RMS for three such
+workspace pairs, the most for the last metre to the target). Squares are 0.14 m on the far
+boards (>= 9.5 px from the farthest workspace pose) and 0.07 m on the near board (>= 8 px from
+there).
 
 Coding (identifiable corners). Each board is a checkerboard whose squares alternate between a
 DARK palette (``DARK``: 5 colours) and a LIGHT palette (``LIGHT``: 6 colours), so every inner
@@ -139,19 +140,22 @@ def _make_boards() -> tuple[Board, ...]:
     wing_sq, wing_cols, wing_rows, wing_bottom, wing_yaw = 0.14, 24, 12, 0.10, 45.0
     near_gap, wing_gap = 0.02, 0.03  # at the near board's fold; between the far board and a wing (m)
     boards = [_board("far", 0.0, far_z, 0.0, far_cols, far_rows, far_sq, far_bottom)]
-    a = math.radians(near_yaw)
-    w = near_cols * near_sq
     for name, s in (("near_left", -1.0), ("near_right", 1.0)):
-        ix = s * 0.5 * near_gap  # inner edge at (ix, near_z); the panel runs outward, toward -z
-        boards.append(_board(name, ix + s * 0.5 * w * math.cos(a), near_z - 0.5 * w * math.sin(a),
-                             -s * near_yaw, near_cols, near_rows, near_sq, near_bottom))
-    a = math.radians(wing_yaw)
-    w = wing_cols * wing_sq
+        boards.append(_panel(name, s, s * 0.5 * near_gap, near_z, near_yaw, near_cols, near_rows,
+                             near_sq, near_bottom))
     for name, s in (("wing_left", -1.0), ("wing_right", 1.0)):
-        ix = s * (0.5 * far_cols * far_sq + wing_gap)
-        boards.append(_board(name, ix + s * 0.5 * w * math.cos(a), far_z - 0.5 * w * math.sin(a),
-                             -s * wing_yaw, wing_cols, wing_rows, wing_sq, wing_bottom))
+        boards.append(_panel(name, s, s * (0.5 * far_cols * far_sq + wing_gap), far_z, wing_yaw,
+                             wing_cols, wing_rows, wing_sq, wing_bottom))
     return tuple(boards)
+
+
+def _panel(name: str, side: float, inner_x: float, inner_z: float, yaw_deg: float, cols: int,
+           rows: int, square: float, bottom: float) -> Board:
+    """A board whose inner edge stands at (inner_x, inner_z) and which runs outward (toward x of
+    sign ``side``) and toward the robot, yawed by ``yaw_deg``."""
+    a, w = math.radians(yaw_deg), cols * square
+    return _board(name, inner_x + side * 0.5 * w * math.cos(a), inner_z - 0.5 * w * math.sin(a),
+                  -side * yaw_deg, cols, rows, square, bottom)
 
 
 #: The boards of the scene, paper frame.
