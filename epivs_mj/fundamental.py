@@ -20,7 +20,14 @@ from typing import NamedTuple
 import cv2
 import numpy as np
 
-from .geometry import epipoles_from_F, fundamental_8point, hartley_normalise
+from .geometry import (
+    epipoles_from_F,
+    fundamental_8point,
+    hartley_normalise,
+    homogeneous,
+    least_eigenvector,
+    normalised_8point,
+)
 
 #: Estimators by name: the paper's plain 8-point, and robust schemes refined on their inliers.
 METHODS = {"8point": cv2.FM_8POINT, "magsac": cv2.USAC_MAGSAC, "ransac": cv2.FM_RANSAC,
@@ -31,6 +38,10 @@ MIN_POINTS = 8
 #: A pair whose points a homography explains to within this RMS (px) is degenerate for F: a planar
 #: scene, or a baseline too short for the points' noise (pure rotation).
 PLANAR_RMS_PX = 0.25
+
+#: ``PairEstimate.reason`` of a pair that a homography explains (no parallax: planar scene, pure
+#: rotation, or the views too close for the points' noise).
+NO_PARALLAX = "degenerate: a homography explains the pair"
 
 #: Most Gauss-Newton steps of ``refine_sampson`` (it converges in 2-4 from the 8-point fit).
 GN_ITERATIONS = 8
@@ -75,52 +86,60 @@ def estimate_F(pa: np.ndarray, pb: np.ndarray, method: str = "8point",
 
 def sampson_errors(F: np.ndarray, pa: np.ndarray, pb: np.ndarray) -> np.ndarray:
     """(N,) signed Sampson distances of correspondences to F (first-order geometric error, px)."""
-    xa = np.column_stack([pa, np.ones(len(pa))])
-    xb = np.column_stack([pb, np.ones(len(pb))])
+    return _sampson(F, homogeneous(pa), homogeneous(pb))
+
+
+def _sampson(F: np.ndarray, xa: np.ndarray, xb: np.ndarray) -> np.ndarray:
+    """``sampson_errors`` of homogeneous points (N, 3)."""
     fa, fb = xa @ F.T, xb @ F  # rows F x_a, F^T x_b
-    return np.sum(xb * fa, axis=1) / np.sqrt(fa[:, 0] ** 2 + fa[:, 1] ** 2 + fb[:, 0] ** 2 + fb[:, 1] ** 2)
+    return np.einsum("ij,ij->i", xb, fa) / np.sqrt(fa[:, 0] ** 2 + fa[:, 1] ** 2 + fb[:, 0] ** 2
+                                                   + fb[:, 1] ** 2)
 
 
-def _rotations(r: np.ndarray) -> np.ndarray:
-    """Rotation matrices (..., 3, 3) of rotation vectors (..., 3) (Rodrigues' formula)."""
-    theta = np.linalg.norm(r, axis=-1)[..., None, None]
-    k = np.zeros(r.shape[:-1] + (3, 3))
-    k[..., 0, 1], k[..., 0, 2], k[..., 1, 2] = -r[..., 2], r[..., 1], -r[..., 0]
-    k = k - np.swapaxes(k, -1, -2)
-    with np.errstate(invalid="ignore", divide="ignore"):
-        a = np.where(theta > 1e-12, np.sin(theta) / theta, 1.0)
-        b = np.where(theta > 1e-12, (1.0 - np.cos(theta)) / theta**2, 0.5)
-    return np.eye(3) + a * k + b * (k @ k)
+def _rotation(r: np.ndarray) -> np.ndarray:
+    """Rotation matrix of a rotation vector (3,) (Rodrigues' formula)."""
+    theta = math.sqrt(float(r @ r))
+    k = np.array([[0.0, -r[2], r[1]], [r[2], 0.0, -r[0]], [-r[1], r[0], 0.0]])
+    if theta < 1e-12:
+        return np.eye(3) + k
+    return np.eye(3) + math.sin(theta) / theta * k + (1.0 - math.cos(theta)) / theta**2 * (k @ k)
+
+
+#: Generators of rotations about x, y, z: d R(r) / d r_k at r = 0.
+_GENERATORS = np.array([[[0, 0, 0], [0, 0, -1], [0, 1, 0]], [[0, 0, 1], [0, 0, 0], [-1, 0, 0]],
+                        [[0, -1, 0], [1, 0, 0], [0, 0, 0]]], dtype=float)
 
 
 def refine_sampson(F: np.ndarray, pa: np.ndarray, pb: np.ndarray) -> np.ndarray:
     """F refined from ``F`` to the least sum of squared Sampson errors (H&Z sec. 11.4.3).
 
-    Rank 2 is kept by the parametrisation F = U diag(1, s, 0) V^T, U and V perturbed by rotation
-    vectors (7 parameters), in Hartley-normalised coordinates; damped Gauss-Newton from ``F`` with
-    the analytic derivative of the Sampson error with respect to F."""
+    Rank 2 is kept by the parametrisation F = U diag(1, s, 0) V^T with U, V rotations (7
+    parameters: a rotation vector for each, and s), in Hartley-normalised coordinates. Damped
+    Gauss-Newton from ``F``, each step taken about the current (U, s, V), so that the derivative of F
+    is exact and closed-form there (U G_k D V^T, U D G_k^T V^T, U E_22 V^T for the generators G_k),
+    times the analytic derivative of the Sampson error with respect to F."""
     Ta, qa = hartley_normalise(pa)
     Tb, qb = hartley_normalise(pb)
     G = np.linalg.inv(Tb).T @ F @ np.linalg.inv(Ta)
     U, S, Vt = np.linalg.svd(G)
     U, V = U * np.sign(np.linalg.det(U)), Vt.T * np.sign(np.linalg.det(Vt))
-
-    def make(x: np.ndarray) -> np.ndarray:  # x (..., 7) -> F (..., 3, 3)
-        d = np.zeros(x.shape[:-1] + (3, 3))
-        d[..., 0, 0], d[..., 1, 1] = 1.0, x[..., 6]
-        return (U @ _rotations(x[..., :3])) @ d @ np.swapaxes(V @ _rotations(x[..., 3:6]), -1, -2)
-
-    xa = np.column_stack([qa, np.ones(len(qa))])
-    xb = np.column_stack([qb, np.ones(len(qb))])
+    s = S[1] / S[0]
+    xa, xb = homogeneous(qa), homogeneous(qb)
     outer = (xb[:, :, None] * xa[:, None, :]).reshape(-1, 9)  # d(x_b^T F x_a) / dF, row-major
-    h = 1e-7
+    e22 = np.diag([0.0, 1.0, 0.0])
 
-    def jac(x: np.ndarray) -> np.ndarray:
-        """d(Sampson) / dx = d(Sampson) / dF (analytic, N x 9) @ dF / dx (forward differences)."""
-        f0 = make(x)
-        dfdx = ((make(x + h * np.eye(7)) - f0) / h).reshape(7, 9).T  # (9, 7)
+    def make(U: np.ndarray, s: float, V: np.ndarray) -> np.ndarray:
+        return (U * np.array([1.0, s, 0.0])) @ V.T
+
+    def jac(U: np.ndarray, s: float, V: np.ndarray) -> np.ndarray:
+        """d(Sampson) / d(step) at step 0: d(Sampson) / dF (N x 9) @ dF / d(step) (9 x 7)."""
+        D = np.diag([1.0, s, 0.0])
+        f0 = make(U, s, V)
+        dfdx = np.concatenate((U @ _GENERATORS @ D @ V.T,
+                               U @ D @ np.swapaxes(_GENERATORS, 1, 2) @ V.T,
+                               (U @ e22 @ V.T)[None])).reshape(7, 9).T
         fa, fb = xa @ f0.T, xb @ f0  # F x_a, F^T x_b
-        e = np.sum(xb * fa, axis=1)
+        e = np.einsum("ij,ij->i", xb, fa)
         g = fa[:, 0] ** 2 + fa[:, 1] ** 2 + fb[:, 0] ** 2 + fb[:, 1] ** 2
         dg = np.zeros((len(e), 3, 3))  # dg / dF_ij
         dg[:, :2, :] = 2.0 * fa[:, :2, None] * xa[:, None, :]
@@ -130,24 +149,23 @@ def refine_sampson(F: np.ndarray, pa: np.ndarray, pb: np.ndarray) -> np.ndarray:
 
     # Gauss-Newton from a good start (the 8-point fit of the inliers): a few steps, each kept only
     # if it lowers the cost (then halved, at most 4 times).
-    x = np.r_[np.zeros(6), S[1] / S[0]]
-    r = sampson_errors(make(x), qa, qb)
+    r = _sampson(make(U, s, V), xa, xb)
     cost = float(r @ r)
     for _ in range(GN_ITERATIONS):
-        step = np.linalg.lstsq(jac(x), -r, rcond=None)[0]
+        step = np.linalg.lstsq(jac(U, s, V), -r, rcond=None)[0]
         for _ in range(5):
-            x1 = x + step
-            r1 = sampson_errors(make(x1), qa, qb)
+            U1, V1, s1 = U @ _rotation(step[:3]), V @ _rotation(step[3:6]), s + step[6]
+            r1 = _sampson(make(U1, s1, V1), xa, xb)
             if float(r1 @ r1) < cost:
                 break
             step = 0.5 * step
         else:
             break
         converged = cost - float(r1 @ r1) < 1e-12 * cost
-        x, r, cost = x1, r1, float(r1 @ r1)
+        U, V, s, r, cost = U1, V1, s1, r1, float(r1 @ r1)
         if converged:
             break
-    out = Tb.T @ make(x) @ Ta
+    out = Tb.T @ make(U, s, V) @ Ta
     return out / np.linalg.norm(out)
 
 
@@ -159,22 +177,33 @@ HOMOGRAPHY_POINTS = 200
 def homography_rms(pa: np.ndarray, pb: np.ndarray) -> float:
     """RMS transfer error (px) of the algebraic least-squares homography pa -> pb (normalised DLT,
     H&Z alg. 4.2); inf if none fits."""
-    stride = max(1, len(pa) // HOMOGRAPHY_POINTS)
-    pa, pb = np.asarray(pa, np.float64)[::stride], np.asarray(pb, np.float64)[::stride]
     if len(pa) < 4:
         return math.inf
-    Ta, qa = hartley_normalise(pa)
-    Tb, qb = hartley_normalise(pb)
-    x, y = qa[:, 0:1], qa[:, 1:2]
+    (_, qa), (Tb, qb) = hartley_normalise(pa), hartley_normalise(pb)
+    return _homography_rms(qa, qb) / Tb[0, 0]
+
+
+def _homography_rms(qa: np.ndarray, qb: np.ndarray) -> float:
+    """``homography_rms`` of Hartley-normalised points, in their units (divide by the scale of b
+    for pixels); at most ``HOMOGRAPHY_POINTS`` of them, an even stride through them.
+
+    The DLT's 2N x 9 system A h = 0 (rows [X, 0, -u X] and [0, X, -v X], X = (x, y, 1)) is solved
+    through its 9x9 normal matrix A^T A, assembled in 3x3 blocks without forming A."""
+    stride = max(1, len(qa) // HOMOGRAPHY_POINTS)
+    X, qb = homogeneous(qa[::stride]), qb[::stride]
+    if len(X) < 4:
+        return math.inf
     u, v = qb[:, 0:1], qb[:, 1:2]
-    one, zero = np.ones_like(x), np.zeros_like(x)
-    A = np.vstack([np.hstack([x, y, one, zero, zero, zero, -u * x, -u * y, -u]),
-                   np.hstack([zero, zero, zero, x, y, one, -v * x, -v * y, -v])])
-    H = np.linalg.inv(Tb) @ np.linalg.svd(A, full_matrices=False)[2][-1].reshape(3, 3) @ Ta
-    q = np.column_stack([pa, np.ones(len(pa))]) @ H.T
+    XX, XuX, XvX = X.T @ X, X.T @ (u * X), X.T @ (v * X)
+    M = np.zeros((9, 9))
+    M[0:3, 0:3] = M[3:6, 3:6] = XX
+    M[0:3, 6:9], M[3:6, 6:9] = -XuX, -XvX
+    M[6:9, 0:3], M[6:9, 3:6] = -XuX, -XvX
+    M[6:9, 6:9] = X.T @ ((u * u + v * v) * X)
+    q = X @ least_eigenvector(M).reshape(3, 3).T
     with np.errstate(divide="ignore", invalid="ignore"):
-        err = q[:, :2] / q[:, 2:] - pb
-    rms = float(np.sqrt(np.mean(np.sum(err**2, axis=1))))
+        err = q[:, :2] / q[:, 2:] - qb
+    rms = float(np.sqrt(np.einsum("ij,ij->", err, err) / len(err)))
     return rms if math.isfinite(rms) else math.inf
 
 
@@ -184,9 +213,17 @@ def pair_epipoles(pa: np.ndarray, pb: np.ndarray, method: str = "8point",
     n = len(pa)
     if n < MIN_POINTS:
         return PairEstimate(math.nan, math.nan, n, 0, False, "too few correspondences")
-    if homography_rms(pa, pb) < planar_px:
-        return PairEstimate(math.nan, math.nan, n, 0, False, "degenerate: a homography explains the pair")
-    F, mask = estimate_F(pa, pb, method, ransac_px)
+    pa = np.ascontiguousarray(pa, dtype=np.float64)
+    pb = np.ascontiguousarray(pb, dtype=np.float64)
+    (Ta, qa), (Tb, qb) = hartley_normalise(pa), hartley_normalise(pb)
+    if _homography_rms(qa, qb) / Tb[0, 0] < planar_px:
+        return PairEstimate(math.nan, math.nan, n, 0, False, NO_PARALLAX)
+    if method == "8point":  # the normalisation of the guard serves the 8-point fit too
+        F, mask = normalised_8point(Ta, qa, Tb, qb), None
+        if not np.all(np.isfinite(F)):
+            F = None
+    else:
+        F, mask = estimate_F(pa, pb, method, ransac_px)
     if F is None:
         return PairEstimate(math.nan, math.nan, n, 0, False, "degenerate F")
     inliers = int(mask.sum()) if mask is not None else n

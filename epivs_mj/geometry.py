@@ -200,11 +200,13 @@ def epipoles_from_F(F: np.ndarray) -> tuple[float, float]:
     """x-coordinates of the two epipoles of F, where x_b^T F x_a = 0 for points x_a, x_b.
 
     Returns (e_ab, e_ba): e_ab in image a is the null vector of F (F e = 0), e_ba in image b that of
-    F^T. Coordinates are those of the points F was estimated from (centre-relative pixels here).
-    An epipole at infinity (third coordinate 0) comes back as +-inf.
+    F^T (the last right and left singular vectors of one SVD). Coordinates are those of the points F
+    was estimated from (centre-relative pixels here). An epipole at infinity (third coordinate 0)
+    comes back as +-inf.
     """
+    U, _, Vt = np.linalg.svd(F)
     out = []
-    for e in (null_vector(F), null_vector(F.T)):
+    for e in (Vt[-1], U[:, -1]):
         if e[2] == 0.0:
             out.append(math.copysign(math.inf, e[0]))
         else:
@@ -216,29 +218,51 @@ def fundamental_8point(pa: np.ndarray, pb: np.ndarray) -> np.ndarray:
     """Normalised 8-point estimate of F from (N >= 8, 2) correspondences, x_b^T F x_a = 0.
 
     Hartley's algorithm (Hartley & Zisserman, sec. 11.2): translate and scale each image's points
-    to zero mean and RMS distance sqrt(2), solve the linear system by SVD, enforce rank 2, undo the
-    normalisation. Float64 throughout (OpenCV's 8-point loses ~1e-5 px on exact points).
+    to zero mean and RMS distance sqrt(2), solve the linear system A f = 0 in least squares, enforce
+    rank 2, undo the normalisation. The solution is the eigenvector of the 9x9 A^T A with the least
+    eigenvalue (a quarter of the cost of the SVD of the N x 9 A; in normalised coordinates it loses
+    nothing that matters: ~1e-8 px on exact points). Float64 throughout (OpenCV's 8-point loses
+    ~1e-5 px on exact points).
     """
-    Ta, qa = hartley_normalise(pa)
-    Tb, qb = hartley_normalise(pb)
-    A = np.column_stack([qb[:, [0]] * qa, qb[:, [0]], qb[:, [1]] * qa, qb[:, [1]], qa,
-                         np.ones(len(qa))])
-    # Column order: b_x a_x, b_x a_y, b_x, b_y a_x, b_y a_y, b_y, a_x, a_y, 1 -> F row-major.
-    f = np.linalg.svd(A, full_matrices=False)[2][-1]
+    return normalised_8point(*hartley_normalise(pa), *hartley_normalise(pb))
+
+
+def normalised_8point(Ta: np.ndarray, qa: np.ndarray, Tb: np.ndarray, qb: np.ndarray) -> np.ndarray:
+    """``fundamental_8point`` on points already normalised: qa = Ta pa, qb = Tb pb (unit-norm F
+    in the pixel coordinates of pa, pb)."""
+    A = (homogeneous(qb)[:, :, None] * homogeneous(qa)[:, None, :]).reshape(len(qa), 9)
+    # Column i * 3 + j is b_i a_j: F row-major.
+    f = least_eigenvector(A.T @ A)
     U, S, Vt = np.linalg.svd(f.reshape(3, 3))
-    F = U @ np.diag([S[0], S[1], 0.0]) @ Vt
+    F = (U * np.array([S[0], S[1], 0.0])) @ Vt
     F = Tb.T @ F @ Ta
     return F / np.linalg.norm(F)
+
+
+def least_eigenvector(M: np.ndarray) -> np.ndarray:
+    """Unit eigenvector of the symmetric matrix M with the least eigenvalue: the least-squares
+    solution of A x = 0, |x| = 1, for M = A^T A."""
+    return np.linalg.eigh(M)[1][:, 0]
+
+
+def homogeneous(p: np.ndarray) -> np.ndarray:
+    """(N, 2) points -> (N, 3) homogeneous points (x, y, 1)."""
+    out = np.empty((len(p), 3))
+    out[:, :2] = p
+    out[:, 2] = 1.0
+    return out
 
 
 def hartley_normalise(p: np.ndarray) -> tuple[np.ndarray, np.ndarray]:
     """Hartley normalisation (H&Z sec. 4.4.4): (T, p') with p' = T p of zero mean and RMS distance sqrt 2."""
     p = np.asarray(p, dtype=float)
-    c = p.mean(axis=0)
-    rms = math.sqrt(np.mean(np.sum((p - c) ** 2, axis=1)))
-    s = math.sqrt(2.0) / rms if rms > 0 else 1.0
+    n = len(p)
+    c = p.sum(axis=0) / n
+    q = p - c
+    ms = float(np.einsum("ij,ij->", q, q)) / n
+    s = math.sqrt(2.0 / ms) if ms > 0 else 1.0
     T = np.array([[s, 0.0, -s * c[0]], [0.0, s, -s * c[1]], [0.0, 0.0, 1.0]])
-    return T, (p - c) * s
+    return T, q * s
 
 
 def fundamental_from_poses(a: Pose, b: Pose, cam: Camera) -> np.ndarray:
