@@ -23,7 +23,10 @@ the singularity, on the side opposite to e32 (the direct motion of Fig. 4a), so 
 the target leaves the |phi2 - psi2| < T_h band instead of staying in it forever; ``boundary_px``
 replaces sign() by a saturation of that width (0 keeps the paper's sign()); ``step2_early_frac``
 ends step 1 early when e23, e32 cannot be measured late in step 1 (the I2-I3 pair loses its
-parallax as the robot nears C3) while e12, e21 can, instead of holding a stale command.
+parallax as the robot nears C3) while e12, e21 can, instead of holding a stale command;
+``step2_no_parallax`` does so at any time in step 1 once the sensing reports that I2-I3 has no
+parallax left (the robot is near C3: from some starts, and with image noise, the path of (18) gets
+there well before T).
 """
 
 from __future__ import annotations
@@ -68,6 +71,7 @@ class Gains:
     final_heading: str = "e21"
     stop_heading_px: float = 1.5
     step2_early_frac: float = 1.0
+    step2_no_parallax: bool = False
 
 
 class Measured(NamedTuple):
@@ -78,6 +82,8 @@ class Measured(NamedTuple):
     e12: float
     e21: float
     e22ar: float = math.nan
+    #: The I2-I3 pair has no parallax (a homography explains its points): the robot is near C3.
+    no_parallax23: bool = False
 
 
 class Command(NamedTuple):
@@ -203,7 +209,8 @@ class EpipolarSMC:
         """The command for the period starting at time ``t`` (s) from the measured epipoles."""
         g = self.g
         needed = (m.e23, m.e32) if self.step == 1 and t < g.T else (m.e12, m.e21)
-        if (self.step == 1 and t >= g.step2_early_frac * g.T and not all(map(math.isfinite, needed))
+        early = t >= g.step2_early_frac * g.T or (g.step2_no_parallax and m.no_parallax23)
+        if (self.step == 1 and early and not all(map(math.isfinite, needed))
                 and math.isfinite(m.e12) and math.isfinite(m.e21)):
             return self._enter_step2(t, m)  # I2-I3 unmeasurable near C3: step 2 now
         if not all(math.isfinite(e) for e in needed):

@@ -43,6 +43,7 @@ def gains_of(scn: Scenario) -> Gains:
         boundary_px=c.boundary_px, distances=c.distances, anti_windup=c.anti_windup,
         aligned_tol_px=c.aligned_tol_px, final_heading=c.final_heading,
         stop_heading_px=c.stop_heading_px, step2_early_frac=c.step2_early_frac,
+        step2_no_parallax=c.step2_no_parallax,
     )
 
 
@@ -178,7 +179,7 @@ class Run:
                     reading = sensing.measure(plant.pose())
             c0 = time.perf_counter()
             cmd = ctrl(t, Measured(reading.e23, reading.e32, reading.e12, reading.e21,
-                                   reading.e22ar))
+                                   reading.e22ar, reading.no_parallax23))
             control_ms = (time.perf_counter() - c0) * 1e3
             if cmd.store_aligned:
                 sensing.store_aligned()

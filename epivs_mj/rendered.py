@@ -28,7 +28,7 @@ import time
 import cv2
 import numpy as np
 
-from .fundamental import PLANAR_RMS_PX, PairEstimate, pair_epipoles
+from .fundamental import NO_PARALLAX, PLANAR_RMS_PX, PairEstimate, pair_epipoles
 from .geometry import TARGET, Pose
 from .scenario import Scenario
 from .sensing import Reading, SensingFailure, rms_distance
@@ -172,6 +172,7 @@ class RenderedSensing:
         r = Reading(
             e23=p23.e_ab, e32=p23.e_ba, e12=p12.e_ab, e21=p12.e_ba,
             n12=p12.n, n23=p23.n, inliers12=p12.inliers, inliers23=p23.inliers, match23_px=match,
+            no_parallax23=p23.reason == NO_PARALLAX,
             render_ms=(t1 - t0) * 1e3, track_ms=(t2 - t1) * 1e3, estimate_ms=(t3 - t2) * 1e3,
             problem="; ".join(p for p in problems if p),
         )

@@ -21,7 +21,7 @@ from typing import NamedTuple, Protocol
 
 import numpy as np
 
-from .fundamental import INVALID, PairEstimate, pair_epipoles
+from .fundamental import INVALID, NO_PARALLAX, PairEstimate, pair_epipoles
 from .geometry import TARGET, Camera, Pose, epipole
 
 NAN = math.nan
@@ -67,6 +67,9 @@ class Reading(NamedTuple):
     #: RMS distance (px) between the current image's points and the same points in the target image
     #: I3: near 0 only at the target (the arrival check of ``controller.stop_image_px``).
     match23_px: float = NAN
+    #: The I2-I3 pair has no parallax (a homography explains it, ``fundamental.NO_PARALLAX``):
+    #: the current view is near C3 (``controller.step2_no_parallax``).
+    no_parallax23: bool = False
     render_ms: float = 0.0
     track_ms: float = 0.0
     estimate_ms: float = 0.0
@@ -132,6 +135,7 @@ class ExactSensing:
             e32=NAN if at_target else self._e(TARGET, c2),
             e12=self._e(c1, c2) if moved else NAN,
             e21=self._e(c2, c1) if moved else NAN,
+            no_parallax23=at_target,
         )
         if ar is not None and math.hypot(c2.x - ar.x, c2.z - ar.z) > 1e-9:
             r = r._replace(e22ar=self._e(c2, ar), e2ar2=self._e(ar, c2))
@@ -218,7 +222,8 @@ class PointsSensing:
             e23=p23.e_ab, e32=p23.e_ba, e12=p12.e_ab, e21=p12.e_ba, e22ar=par.e_ab, e2ar2=par.e_ba,
             n12=p12.n, n23=p23.n, n22ar=par.n,
             inliers12=p12.inliers, inliers23=p23.inliers, inliers22ar=par.inliers, match23_px=match,
-            render_ms=(t1 - t0) * 1e3, estimate_ms=(t2 - t1) * 1e3, problem=problem,
+            no_parallax23=p23.reason == NO_PARALLAX, render_ms=(t1 - t0) * 1e3,
+            estimate_ms=(t2 - t1) * 1e3, problem=problem,
         )
 
     def store_aligned(self) -> None:

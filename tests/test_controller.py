@@ -186,3 +186,16 @@ def test_step2_early_when_i2_i3_is_unmeasurable_late_in_step1(frac, step, mode):
     cmd = ctl(8.0, lost)
     assert (cmd.step, cmd.mode) == (step, mode)
     assert cmd.store_aligned == (step == 2)
+
+
+@pytest.mark.parametrize("on,step,mode", [(False, 1, "hold"), (True, 2, "depth_e21")])
+def test_step2_at_once_when_i2_i3_has_no_parallax(on, step, mode):
+    """With step2_no_parallax, an I2-I3 pair reported without parallax (near C3) starts step 2 at
+    any time in step 1, even before step2_early_frac T; a NaN for another reason still holds."""
+    ctl = c.EpipolarSMC(c.Gains(T=10.0, step2_early_frac=0.7, step2_no_parallax=on))
+    ctl.reset(e13=-60.0, e31=-30.0, e23_0=-40.0, e32_0=-120.0)
+    ctl(0.0, c.Measured(-40.0, -120.0, math.nan, math.nan))
+    assert ctl(3.0, c.Measured(math.nan, math.nan, -55.0, -20.0)).mode == "hold"
+    cmd = ctl(3.1, c.Measured(math.nan, math.nan, -55.0, -20.0, no_parallax23=True))
+    assert (cmd.step, cmd.mode) == (step, mode)
+    assert cmd.store_aligned == (step == 2)

@@ -59,3 +59,21 @@ def test_a_homography_pair_is_refused():
     q = np.column_stack([pa, np.ones(len(pa))]) @ H.T
     est = fundamental.pair_epipoles(pa, q[:, :2] / q[:, 2:], "magsac")
     assert not est.valid and "homography" in est.reason
+
+
+def test_a_pair_without_parallax_is_reported_as_such():
+    """Near C3 (2 mm away, turned 5 deg) a homography explains I2-I3 (0.1 px of parallax): the
+    pair is invalid with the reason NO_PARALLAX, and PointsSensing flags no_parallax23 (the
+    controller's step2_no_parallax); from 1 m away it is valid and unflagged."""
+    from epivs_mj.geometry import TARGET
+    from epivs_mj.sensing import PointsSensing
+
+    s = PointsSensing(CAM, paper_points())
+    s.start(Pose(0.8, -2.5, math.radians(10.0)))
+    near = s.measure(Pose(0.002, -0.001, math.radians(5.0)))
+    assert math.isnan(near.e23) and near.no_parallax23
+    far = s.measure(Pose(0.5, -1.0, math.radians(10.0)))
+    assert math.isfinite(far.e23) and not far.no_parallax23
+    pa, pb = CAM.project(TARGET, paper_points())[0], CAM.project(Pose(0.0, 0.0, 0.1), paper_points())[0]
+    ok = CAM.project(TARGET, paper_points())[1] & CAM.project(Pose(0.0, 0.0, 0.1), paper_points())[1]
+    assert fundamental.pair_epipoles(pa[ok], pb[ok]).reason == fundamental.NO_PARALLAX  # rotation only

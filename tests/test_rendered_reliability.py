@@ -87,11 +87,12 @@ def test_partial_occlusion_still_converges(tmp_path):
 
 
 def test_a_stop_short_of_the_target_is_not_called_converged(tmp_path):
-    """Near the optical axis with 0.5 px noise the law's |e12 - e13| stop fires 56 cm short of the
-    target (depth is barely observable there); the image check names it instead of 'converged'."""
+    """Near the optical axis with 0.5 px noise and a loose stop_px the law's |e12 - e13| stop fires
+    short of the target (11 cm; depth is barely observable there); the image check names it instead
+    of 'converged'."""
     start = ["start.x=0.25", "start.z=-4.0", "start.phi_deg=3.576334", "camera.noise_px=0.5",
              "controller.stop_px=1.0", "controller.stop_heading_px=4.0", "duration_s=45.0"]
     m = loop.run(scenario.load(LAB, start), tmp_path)
     assert m["stop_reason"] == "stopped_short" and not m["converged"], m["message"]
-    assert m["final_error"]["position_m"] > 0.2
+    assert m["final_error"]["position_m"] > 0.05
     assert "px RMS from the target image" in m["message"]

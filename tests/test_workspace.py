@@ -56,3 +56,39 @@ def test_a_far_start_that_stops_short_is_named(tmp_path):
     m = loop.run(scenario.load(LAB, ["start.x=2.5366", "start.z=-5.6564", "start.phi_deg=22.053",
                                      "controller.T_s=30.0", "duration_s=60.0"]), tmp_path / "T30")
     assert m["converged"] and m["final_error"]["position_m"] < 0.02, m["message"]
+
+
+def _fewest_shared_corners(tmp_path, x, z, off):
+    """Run the lab scenario (exact epipoles) from a start; the fewest corners that the current
+    image shares with the target image along the law's path (patterns.shared_corners)."""
+    import csv
+
+    from epivs_mj import patterns
+    from epivs_mj.geometry import Camera, Pose
+
+    phi = math.degrees(math.atan2(x, -z)) + off
+    m = loop.run(scenario.load(LAB, [f"start.x={x}", f"start.z={z}", f"start.phi_deg={phi}"]), tmp_path)
+    assert m["converged"]
+    rows = list(csv.DictReader(open(tmp_path / "log.csv")))
+    return min(patterns.shared_corners(Camera(), Pose(float(r["x"]), float(r["z"]), float(r["phi"])))
+               for r in rows[::3])
+
+
+@pytest.mark.parametrize("x,z,off", [(1.2, -1.2, 0.0), (-1.5, -4.0, -20.0), (-0.9, -1.2, -8.0)])
+def test_rendered_workspace_keeps_the_target_in_view(tmp_path, x, z, off):
+    """At the edges of patterns.rendered_workspace the law's path keeps >= 80 corners of the
+    target image in view (the rendered loop needs vision.min_corners = 30)."""
+    from epivs_mj import patterns
+
+    assert patterns.rendered_workspace(x, z, off)
+    assert _fewest_shared_corners(tmp_path, x, z, off) >= 80
+
+
+def test_near_corner_start_turns_the_target_out_of_view(tmp_path):
+    """From a near corner of the lab workspace the first turn (sigma of eq. 18) heads the camera
+    ~66 deg off the target's axis: the view shares almost nothing with the target image there, so
+    this start is outside the rendered workspace (and a rendered run stops, test_vision.py)."""
+    from epivs_mj import patterns
+
+    assert not patterns.rendered_workspace(1.5, -1.2, -20.0)
+    assert _fewest_shared_corners(tmp_path, 1.5, -1.2, -20.0) < 30
