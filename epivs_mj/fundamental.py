@@ -21,12 +21,13 @@ import cv2
 import numpy as np
 
 from .geometry import (
+    epipoles_8point,
     epipoles_from_F,
     fundamental_8point,
     hartley_normalise,
     homogeneous,
+    homogeneous_t,
     least_eigenvector,
-    normalised_8point,
 )
 
 #: Estimators by name: the paper's plain 8-point, and robust schemes refined on their inliers.
@@ -190,20 +191,21 @@ def _homography_rms(qa: np.ndarray, qb: np.ndarray) -> float:
     The DLT's 2N x 9 system A h = 0 (rows [X, 0, -u X] and [0, X, -v X], X = (x, y, 1)) is solved
     through its 9x9 normal matrix A^T A, assembled in 3x3 blocks without forming A."""
     stride = max(1, len(qa) // HOMOGRAPHY_POINTS)
-    X, qb = homogeneous(qa[::stride]), qb[::stride]
-    if len(X) < 4:
+    if len(qa[::stride]) < 4:
         return math.inf
-    u, v = qb[:, 0:1], qb[:, 1:2]
-    XX, XuX, XvX = X.T @ X, X.T @ (u * X), X.T @ (v * X)
+    Xt, u, v = homogeneous_t(qa[::stride]), qb[::stride, 0], qb[::stride, 1]  # (3, M), (M,), (M,)
+    Wt = np.empty((9, Xt.shape[1]))  # W = [X, u X, v X]: W^T W holds every block of A^T A
+    Wt[0:3], Wt[3:6], Wt[6:9] = Xt, u * Xt, v * Xt
+    G = Wt @ Wt.T
     M = np.zeros((9, 9))
-    M[0:3, 0:3] = M[3:6, 3:6] = XX
-    M[0:3, 6:9], M[3:6, 6:9] = -XuX, -XvX
-    M[6:9, 0:3], M[6:9, 3:6] = -XuX, -XvX
-    M[6:9, 6:9] = X.T @ ((u * u + v * v) * X)
-    q = X @ least_eigenvector(M).reshape(3, 3).T
+    M[0:3, 0:3] = M[3:6, 3:6] = G[0:3, 0:3]
+    M[0:3, 6:9], M[3:6, 6:9] = -G[0:3, 3:6], -G[0:3, 6:9]
+    M[6:9, 0:3], M[6:9, 3:6] = -G[3:6, 0:3], -G[6:9, 0:3]
+    M[6:9, 6:9] = G[3:6, 3:6] + G[6:9, 6:9]
+    q = least_eigenvector(M).reshape(3, 3) @ Xt
     with np.errstate(divide="ignore", invalid="ignore"):
-        err = q[:, :2] / q[:, 2:] - qb
-    rms = float(np.sqrt(np.einsum("ij,ij->", err, err) / len(err)))
+        ex, ey = q[0] / q[2] - u, q[1] / q[2] - v
+    rms = math.sqrt(float(ex @ ex + ey @ ey) / len(ex))
     return rms if math.isfinite(rms) else math.inf
 
 
@@ -219,15 +221,14 @@ def pair_epipoles(pa: np.ndarray, pb: np.ndarray, method: str = "8point",
     if _homography_rms(qa, qb) / Tb[0, 0] < planar_px:
         return PairEstimate(math.nan, math.nan, n, 0, False, NO_PARALLAX)
     if method == "8point":  # the normalisation of the guard serves the 8-point fit too
-        F, mask = normalised_8point(Ta, qa, Tb, qb), None
-        if not np.all(np.isfinite(F)):
-            F = None
+        e_ab, e_ba = epipoles_8point(Ta, qa, Tb, qb)
+        inliers = n
     else:
         F, mask = estimate_F(pa, pb, method, ransac_px)
-    if F is None:
-        return PairEstimate(math.nan, math.nan, n, 0, False, "degenerate F")
-    inliers = int(mask.sum()) if mask is not None else n
-    e_ab, e_ba = epipoles_from_F(F)
+        if F is None:
+            return PairEstimate(math.nan, math.nan, n, 0, False, "degenerate F")
+        inliers = int(mask.sum()) if mask is not None else n
+        e_ab, e_ba = epipoles_from_F(F)
     if not (math.isfinite(e_ab) and math.isfinite(e_ba)):
         return PairEstimate(math.nan, math.nan, n, inliers, False, "epipole at infinity")
     return PairEstimate(e_ab, e_ba, n, inliers, True)

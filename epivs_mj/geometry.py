@@ -76,12 +76,17 @@ class Camera:
         Returns (uv, visible): uv (N, 2) centre-relative pixels, visible (N,) bool for points in
         front of the camera and inside the image.
         """
-        pc = world_to_camera(pose, points)
-        zc = pc[:, 2]
+        p = np.asarray(points, dtype=float)
+        dx, dz = p[:, 0] - pose.x, p[:, 2] - pose.z
+        c, s = math.cos(pose.phi), math.sin(pose.phi)
+        zc = c * dz - s * dx  # camera frame as in world_to_camera, without stacking it
+        uv = np.empty((len(p), 2))
         with np.errstate(divide="ignore", invalid="ignore"):
-            uv = self.alpha * pc[:, :2] / zc[:, None] + np.asarray(self.principal_px)
-        half = np.array([self.width / 2.0, self.height / 2.0])
-        visible = (zc > 1e-6) & np.all(np.abs(uv) < half, axis=1)
+            k = self.alpha / zc
+            uv[:, 0] = k * (c * dx + s * dz) + self.principal_px[0]
+            uv[:, 1] = k * p[:, 1] + self.principal_px[1]
+        visible = ((zc > 1e-6) & (np.abs(uv[:, 0]) < self.width / 2.0)
+                   & (np.abs(uv[:, 1]) < self.height / 2.0))
         return uv, visible
 
 
@@ -230,13 +235,29 @@ def fundamental_8point(pa: np.ndarray, pb: np.ndarray) -> np.ndarray:
 def normalised_8point(Ta: np.ndarray, qa: np.ndarray, Tb: np.ndarray, qb: np.ndarray) -> np.ndarray:
     """``fundamental_8point`` on points already normalised: qa = Ta pa, qb = Tb pb (unit-norm F
     in the pixel coordinates of pa, pb)."""
-    A = (homogeneous(qb)[:, :, None] * homogeneous(qa)[:, None, :]).reshape(len(qa), 9)
-    # Column i * 3 + j is b_i a_j: F row-major.
-    f = least_eigenvector(A.T @ A)
-    U, S, Vt = np.linalg.svd(f.reshape(3, 3))
-    F = (U * np.array([S[0], S[1], 0.0])) @ Vt
-    F = Tb.T @ F @ Ta
+    U, S, Vt = _8point_svd(qa, qb)
+    F = Tb.T @ ((U * np.array([S[0], S[1], 0.0])) @ Vt) @ Ta
     return F / np.linalg.norm(F)
+
+
+def epipoles_8point(Ta: np.ndarray, qa: np.ndarray, Tb: np.ndarray,
+                    qb: np.ndarray) -> tuple[float, float]:
+    """``epipoles_from_F(normalised_8point(...))`` without forming F: the null vectors of the
+    normalised rank-2 F (its SVD's last right and left singular vectors) mapped back by the
+    inverse normalisations, e_a = Ta^-1 v3, e_b = Tb^-1 u3. NaN where an epipole is at infinity."""
+    U, _, Vt = _8point_svd(qa, qb)
+    out = []
+    for T, e in ((Ta, Vt[2]), (Tb, U[:, 2])):  # T = [[s, 0, -s cx], [0, s, -s cy], [0, 0, 1]]
+        out.append(e[0] / (T[0, 0] * e[2]) - T[0, 2] / T[0, 0] if e[2] != 0.0 else math.nan)
+    return float(out[0]), float(out[1])
+
+
+def _8point_svd(qa: np.ndarray, qb: np.ndarray) -> tuple[np.ndarray, np.ndarray, np.ndarray]:
+    """SVD (U, S, Vt) of the least-squares F of normalised correspondences (before rank 2)."""
+    xa, xb = homogeneous_t(qa), homogeneous_t(qb)  # (3, N): the products below run along N
+    At = (xb[:, None, :] * xa[None, :, :]).reshape(9, len(qa))  # A^T; row i * 3 + j is b_i a_j
+    f = least_eigenvector(At @ At.T)  # F row-major
+    return np.linalg.svd(f.reshape(3, 3))
 
 
 def least_eigenvector(M: np.ndarray) -> np.ndarray:
@@ -253,11 +274,19 @@ def homogeneous(p: np.ndarray) -> np.ndarray:
     return out
 
 
+def homogeneous_t(p: np.ndarray) -> np.ndarray:
+    """(N, 2) points -> (3, N) contiguous rows x, y, 1 (the transpose of ``homogeneous``)."""
+    out = np.empty((3, len(p)))
+    out[0:2] = p.T
+    out[2] = 1.0
+    return out
+
+
 def hartley_normalise(p: np.ndarray) -> tuple[np.ndarray, np.ndarray]:
     """Hartley normalisation (H&Z sec. 4.4.4): (T, p') with p' = T p of zero mean and RMS distance sqrt 2."""
     p = np.asarray(p, dtype=float)
     n = len(p)
-    c = p.sum(axis=0) / n
+    c = np.einsum("ij->j", p) / n
     q = p - c
     ms = float(np.einsum("ij,ij->", q, q)) / n
     s = math.sqrt(2.0 / ms) if ms > 0 else 1.0

@@ -27,13 +27,9 @@ TIMING_COLUMNS = ("t", "render_ms", "track_ms", "estimate_ms", "control_ms")
 
 def fmt(value: Any) -> str:
     """A CSV cell: empty for None/NaN, repr-exact floats (so logs compare byte for byte)."""
-    if value is None:
-        return ""
     if isinstance(value, float):
-        if math.isnan(value):
-            return ""
-        return repr(value)
-    return str(value)
+        return "" if value != value else repr(value)  # NaN is the only float unequal to itself
+    return "" if value is None else str(value)
 
 
 class LogWriter:
@@ -48,7 +44,8 @@ class LogWriter:
         self._flush_every = flush_every
 
     def write(self, row: dict) -> None:
-        self._f.write(",".join(fmt(row.get(c)) for c in self.columns) + "\n")
+        get = row.get
+        self._f.write(",".join([fmt(get(c)) for c in self.columns]) + "\n")
         self._n += 1
         if self._n % self._flush_every == 0:
             self._f.flush()
