@@ -24,6 +24,7 @@ from __future__ import annotations
 import math
 import os
 import time
+from typing import NamedTuple
 
 import cv2
 import numpy as np
@@ -49,6 +50,23 @@ def params_of(scn: Scenario) -> VisionParams:
                         redetect_every=v.redetect_every)
 
 
+class Corners(NamedTuple):
+    """One image's identified corners: ids (N,) ascending and their centre-relative positions
+    (N, 2) (px, with the camera's noise)."""
+
+    ids: np.ndarray
+    pts: np.ndarray
+
+    @staticmethod
+    def empty() -> Corners:
+        return Corners(np.empty(0, dtype=int), np.empty((0, 2)))
+
+    def matched(self, other: Corners) -> tuple[np.ndarray, np.ndarray]:
+        """Positions (M, 2) in self and in other of the ids both hold, by ascending id."""
+        _, ia, ib = np.intersect1d(self.ids, other.ids, assume_unique=True, return_indices=True)
+        return self.pts[ia], other.pts[ib]
+
+
 class RenderedSensing:
     """Epipoles from rendered onboard images of the MuJoCo plant (``plant.render("onboard")``).
 
@@ -70,34 +88,29 @@ class RenderedSensing:
         # The planar / no-parallax guard must sit above the homography residual that the image
         # noise alone leaves (about 2 noise_px RMS for noise in both images).
         self.planar_px = max(PLANAR_RMS_PX, 2.5 * self.noise)
-        self._i1: dict[int, np.ndarray] = {}
-        self._i3: dict[int, np.ndarray] = {}
-        self._ar: dict[int, np.ndarray] | None = None
-        self._i2: dict[int, np.ndarray] = {}
+        self._i1 = self._i3 = self._i2 = Corners.empty()
+        self._ar: Corners | None = None
         self._last: dict[str, tuple[float, float]] = {}
         self._first = False
         self._match = NAN
 
     # -- helpers -----------------------------------------------------------------------------
 
-    def _measured(self, pts: dict[int, np.ndarray]) -> dict[int, np.ndarray]:
-        """Centre-relative corner positions with the camera's Gaussian noise, {id: (2,)}."""
-        if not pts:
-            return {}
-        ids = list(pts)
-        p = centred(np.array([pts[i] for i in ids]), self.cam.width, self.cam.height)
-        if self.noise > 0.0:
+    def _measured(self, ids: np.ndarray, pts: np.ndarray) -> Corners:
+        """Centre-relative corner positions with the camera's Gaussian noise (drawn in the given
+        order), sorted by id."""
+        p = centred(np.asarray(pts, dtype=float).reshape(-1, 2), self.cam.width, self.cam.height)
+        if self.noise > 0.0 and len(p):
             p = p + self.noise * self.rng.standard_normal(p.shape)
-        return dict(zip(ids, p, strict=True))
+        order = np.argsort(ids, kind="stable")
+        return Corners(np.asarray(ids)[order], p[order])
 
-    def _pair(self, name: str, a: dict[int, np.ndarray], b: dict[int, np.ndarray]) -> PairEstimate:
+    def _pair(self, name: str, a: Corners, b: Corners) -> PairEstimate:
         """Epipoles (e_ab, e_ba) of two identified point sets, with the guards of the module."""
-        common = sorted(a.keys() & b.keys())
-        n = len(common)
+        pa, pb = a.matched(b)
+        n = len(pa)
         if n < self.min_n:
             return PairEstimate(NAN, NAN, n, 0, False, f"{n} correspondences < {self.min_n}")
-        pa = np.array([a[i] for i in common])
-        pb = np.array([b[i] for i in common])
         est = pair_epipoles(pa, pb, self.vision.estimator, self.vision.ransac_px, self.planar_px)
         if not est.valid:
             return est
@@ -128,9 +141,9 @@ class RenderedSensing:
                 raise SensingFailure(
                     "too_few_features", f"the {what} has {n} identified corners, fewer than "
                     f"vision.min_corners = {self.min_n}: the patterns are not in view")
-        self._i3 = self._measured(i3)
-        self._i1 = self._measured(self.tracker.positions())
-        shared = len(self._i1.keys() & self._i3.keys())
+        self._i3 = self._measured(np.fromiter(i3, int, len(i3)), np.array(list(i3.values())))
+        self._i1 = self._measured(self.tracker.ids, self.tracker.pts)
+        shared = len(self._i1.matched(self._i3)[0])
         if shared < self.min_n:
             raise SensingFailure(
                 "too_few_features", f"the initial image I1 shares {shared} identified corners with "
@@ -155,7 +168,7 @@ class RenderedSensing:
             raise SensingFailure(
                 "lost_features", f"the current image tracks {len(self.tracker)} corners, fewer than "
                 f"vision.min_corners = {self.min_n}")
-        self._i2 = self._measured(self.tracker.positions())
+        self._i2 = self._measured(self.tracker.ids, self.tracker.pts)
         p23 = self._pair("23", self._i2, self._i3)
         p12 = self._pair("12", self._i1, self._i2)
         par = self._pair("22ar", self._i2, self._ar) if self._ar is not None else None
@@ -166,9 +179,8 @@ class RenderedSensing:
         problems = [f"I2-I3: {p23.reason}" if not p23.valid else "",
                     f"I1-I2: {p12.reason}" if not p12.valid else "",
                     f"I2-I2ar: {par.reason}" if par is not None and not par.valid else ""]
-        common = self._i2.keys() & self._i3.keys()
-        match = self._match = (rms_distance([self._i2[i] for i in common],
-                                            [self._i3[i] for i in common]) if common else NAN)
+        p2, p3 = self._i2.matched(self._i3)
+        match = self._match = rms_distance(p2, p3) if len(p2) else NAN
         r = Reading(
             e23=p23.e_ab, e32=p23.e_ba, e12=p12.e_ab, e21=p12.e_ba,
             n12=p12.n, n23=p23.n, inliers12=p12.inliers, inliers23=p23.inliers, match23_px=match,
@@ -182,7 +194,7 @@ class RenderedSensing:
 
     def store_aligned(self) -> None:
         """Keep the current image's (noisy) corners as I2ar (end of step 1, eq. 22)."""
-        self._ar = dict(self._i2)
+        self._ar = self._i2
         self._last.pop("22ar", None)
 
     def target_match_px(self) -> float:

@@ -141,7 +141,7 @@ class World:
         self._cmd = (0.0, 0.0)
         self.data.ctrl[:] = 0.0
         mujoco.mj_forward(self.model, self.data)
-        self._warn0 = np.array([w.number for w in self.data.warning])
+        self._warn0 = self.data.warning.number.copy()
 
     def camera_pose(self) -> Pose:
         """True planar pose of the onboard camera in the paper frame, from its xpos / xmat."""
@@ -198,6 +198,5 @@ class World:
 
     def warnings(self) -> list[str]:
         """Names of the MuJoCo warnings that fired since the last ``set_pose`` (e.g. 'BADQACC')."""
-        now = [w.number for w in self.data.warning]
-        return [mujoco.mjtWarning(i).name.removeprefix("mjWARN_") for i in range(len(now))
-                if now[i] > self._warn0[i]]
+        fired = np.flatnonzero(self.data.warning.number > self._warn0)  # one array read
+        return [mujoco.mjtWarning(i).name.removeprefix("mjWARN_") for i in fired]
