@@ -44,8 +44,10 @@ PLANAR_RMS_PX = 0.25
 #: rotation, or the views too close for the points' noise).
 NO_PARALLAX = "degenerate: a homography explains the pair"
 
-#: Most Gauss-Newton steps of ``refine_sampson`` (it converges in 2-4 from the 8-point fit).
+#: Most Gauss-Newton steps of ``refine_sampson`` (it converges in 2-4 from the 8-point fit), and
+#: the relative decrease of the cost below which it stops (the epipoles then move < 1e-5 px).
 GN_ITERATIONS = 8
+CONVERGED = 1e-9
 
 
 class PairEstimate(NamedTuple):
@@ -162,7 +164,7 @@ def refine_sampson(F: np.ndarray, pa: np.ndarray, pb: np.ndarray) -> np.ndarray:
             step = 0.5 * step
         else:
             break
-        converged = cost - float(r1 @ r1) < 1e-12 * cost
+        converged = cost - float(r1 @ r1) < CONVERGED * cost
         U, V, s, r, cost = U1, V1, s1, r1, float(r1 @ r1)
         if converged:
             break

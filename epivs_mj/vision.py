@@ -82,7 +82,7 @@ def detect_corners(g: np.ndarray, prm: VisionParams = VisionParams()) -> np.ndar
     return refine(g, c.reshape(-1, 2), prm.subpix_half)
 
 
-def grid_vectors(pts: np.ndarray) -> tuple[np.ndarray, np.ndarray, np.ndarray]:
+def grid_vectors(pts: np.ndarray, tree: cKDTree | None = None) -> tuple[np.ndarray, np.ndarray, np.ndarray]:
     """Local image grid steps at each corner from its neighbours: (h, v, ok).
 
     h (N, 2): one square along the row (pointing right, +x); v (N, 2): one square down the column
@@ -97,7 +97,7 @@ def grid_vectors(pts: np.ndarray) -> tuple[np.ndarray, np.ndarray, np.ndarray]:
         return h, v, np.zeros(n, dtype=bool)
     p = np.asarray(pts, dtype=float)
     k = min(n, _NEIGHBOURS + 1)
-    dist, nb = cKDTree(p).query(p, k=k)
+    dist, nb = (cKDTree(p) if tree is None else tree).query(p, k=k)
     dist, nb = dist[:, 1:], nb[:, 1:]  # drop the point itself
     d = p[nb] - p[:, None, :]  # (N, k - 1, 2): p_j - p_i
     adx, ady = np.abs(d[..., 0]), np.abs(d[..., 1])
@@ -124,17 +124,20 @@ def classify(samples: np.ndarray,
     """
     pal = patterns.PALETTE
     s = np.asarray(samples, dtype=float)
-    res = np.empty(s.shape[:-1] + (len(pal),))
-    gains = np.full(s.shape[:-1] + (len(pal),), np.nan)
-    for k, c in enumerate(pal):
-        cc = float(c @ c)
-        g = np.clip(s @ c / cc, prm.min_gain, prm.max_gain) if cc > 0 else np.zeros(s.shape[:-1])
-        res[..., k] = np.linalg.norm(s - g[..., None] * c, axis=-1)
-        if cc > 0:
-            gains[..., k] = g
-    best = np.argmin(res, axis=-1)[..., None]
-    return (best[..., 0], np.take_along_axis(res, best, axis=-1)[..., 0],
-            np.take_along_axis(gains, best, axis=-1)[..., 0])
+    flat = s.reshape(-1, 3)
+    cc = np.einsum("kj,kj->k", pal, pal)  # |c|^2 of each palette colour (0 for black)
+    dots = flat @ pal.T  # (M, K): s . c
+    lit = cc > 0
+    g = np.zeros_like(dots)
+    g[:, lit] = np.clip(dots[:, lit] / cc[lit], prm.min_gain, prm.max_gain)
+    # |s - g c|^2 = |s|^2 - 2 g s.c + g^2 |c|^2, for all colours at once
+    sq = np.einsum("ij,ij->i", flat, flat)[:, None] - 2.0 * g * dots + g * g * cc
+    res = np.sqrt(np.maximum(sq, 0.0))
+    best = np.argmin(res, axis=1)
+    rows = np.arange(len(flat))
+    gains = np.where(lit[best], g[rows, best], np.nan)
+    shape = s.shape[:-1]
+    return best.reshape(shape), res[rows, best].reshape(shape), gains.reshape(shape)
 
 
 def _sample(rgb: np.ndarray, q: np.ndarray) -> np.ndarray:
@@ -161,7 +164,8 @@ def identify(rgb: np.ndarray, pts: np.ndarray, prm: VisionParams = VisionParams(
     if n == 0:
         return ids
     p = np.asarray(pts, dtype=float)
-    h, v, ok = grid_vectors(p)
+    tree = cKDTree(p)  # shared by the grid steps and the neighbour check
+    h, v, ok = grid_vectors(p, tree)
     offsets = ((-0.5, -0.5), (0.5, -0.5), (-0.5, 0.5), (0.5, 0.5))  # (h, v) of TL, TR, BL, BR
     samples = np.stack([_sample(rgb, p + a * h + b * v) for a, b in offsets], axis=1)  # (N, 4, 3)
     ok &= np.all(np.isfinite(samples), axis=(1, 2))
@@ -183,7 +187,7 @@ def identify(rgb: np.ndarray, pts: np.ndarray, prm: VisionParams = VisionParams(
     ids[ok] = patterns.code_table()[key[ok]]
     uniq, counts = np.unique(ids[ids >= 0], return_counts=True)
     ids[np.isin(ids, uniq[counts > 1])] = -1
-    return _neighbour_consistent(p, h, v, ids)
+    return _neighbour_consistent(p, h, v, ids, tree)
 
 
 @cache
@@ -197,7 +201,8 @@ def _grid_index() -> tuple[np.ndarray, np.ndarray]:
     return grid, brc
 
 
-def _neighbour_consistent(p: np.ndarray, h: np.ndarray, v: np.ndarray, ids: np.ndarray) -> np.ndarray:
+def _neighbour_consistent(p: np.ndarray, h: np.ndarray, v: np.ndarray, ids: np.ndarray,
+                          tree: cKDTree) -> np.ndarray:
     """Keep an identity only if a grid neighbour (the detected corner nearest p +- h, p +- v, within
     a third of a square) carries the identity that the board's grid predicts for it.
 
@@ -209,7 +214,6 @@ def _neighbour_consistent(p: np.ndarray, h: np.ndarray, v: np.ndarray, ids: np.n
     if len(cand) == 0:
         return out
     grid, brc = _grid_index()
-    tree = cKDTree(p)
     step = (np.hypot(h[cand, 0], h[cand, 1]) + np.hypot(v[cand, 0], v[cand, 1])) / 2.0
     agree = np.zeros(len(cand), dtype=bool)
     b, r, c = brc[ids[cand]].T
