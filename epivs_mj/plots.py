@@ -372,7 +372,10 @@ def plot_timing(r: RunLog, ax: Axes) -> None:
 
 def _figure(nrows: int, height: float) -> tuple[Figure, list[Axes]]:
     """A figure with ``nrows`` stacked axes sharing x (one axis when ``nrows`` is 1)."""
-    fig = Figure(figsize=(8.0, height), layout="constrained")
+    fig = Figure(figsize=(8.0, height))
+    # Fixed margins in inches (a constrained layout would cost as much as drawing the figure).
+    fig.subplots_adjust(left=1.0 / 8.0, right=1.0 - 0.25 / 8.0, top=1.0 - 0.45 / height,
+                        bottom=0.5 / height, hspace=0.35)
     axes = fig.subplots(nrows, 1, sharex=nrows > 1, squeeze=False)[:, 0]
     return fig, list(axes)
 
