@@ -7,7 +7,9 @@ Measures, each the median of ``--repeats``:
 * the MuJoCo plant's physics per control period (10 Hz: 50 steps of 2 ms) and one bare frame render
   of the onboard camera (640x480, warm renderer);
 * the rendered loop's per-stage cost per control period (physics, render, tracking, estimation,
-  control, recording) and its real-time factor, when ``sensing = "rendered"`` works here;
+  control, recording) and its real-time factor, when ``sensing = "rendered"`` works here; the
+  period's total is the wall time of a 6 s run less that of a 3 s run over their difference in
+  periods, so that neither the renderer's start nor the start images (I3, I1) are in it;
 * with ``--sweep-runs N``: a sweep of N ``points`` runs on the MuJoCo plant on 1 and on 2 workers
   (target: 2 workers at least 1.6x faster).
 
@@ -40,7 +42,7 @@ EXACT = {"name": "bench_exact", "sensing": "exact", "plant": "kinematic", "durat
          "start": {"x": 3.0, "z": -8.0, "phi_deg": 30.0}, "camera": {"rate_hz": 50.0},
          "controller": {"stop_px": 1e-9}}
 POINTS = {**EXACT, "name": "bench_points", "sensing": "points"}
-RENDERED = {"name": "bench_rendered", "sensing": "rendered", "plant": "mujoco", "duration_s": 3.0,
+RENDERED = {"name": "bench_rendered", "sensing": "rendered", "plant": "mujoco", "duration_s": 6.0,
             "start": {"x": 0.8, "z": -2.5, "phi_deg": 10.0},
             "camera": {"rate_hz": 10.0, "latency_s": 0.1},
             "controller": {"d23_m": 5.0, "d12_m": 5.0, "T_s": 18.0, "stop_px": 0.5,
@@ -204,6 +206,10 @@ def rendered_loop(repeats: int) -> dict[str, Any]:
                 plant.step = step
                 return plant
 
+            # A run of half the length first: the difference of the two is the cost of the periods
+            # alone, without the renderer's start and the start images (I3, I1).
+            half = loop.run(_scn({**RENDERED, "duration_s": RENDERED["duration_s"] / 2}),
+                            Path(tmp) / f"h{r}")
             loop.make_plant = timed_plant
             try:
                 with _timed(record.LogWriter, "write", writes):
@@ -215,17 +221,19 @@ def rendered_loop(repeats: int) -> dict[str, Any]:
                 return {"available": False, "error": f"{stop}: {m['message']}",
                         "open_loop": open_loop_stages(repeats)}
             with open(Path(tmp) / f"r{r}" / "timing.csv") as f:
-                rows = list(csv.DictReader(f))[1:]  # the first period includes the start images
+                # the periods that the difference of the two runs times (the second half)
+                rows = [x for x in csv.DictReader(f) if float(x["t"]) >= half["sim_time_s"]]
             per = {k: _median([float(x[c]) for x in rows]) for k, c in
                    (("render", "render_ms"), ("tracking", "track_ms"), ("estimation", "estimate_ms"),
                     ("control", "control_ms"))}
             steps = m["steps"]
             per["physics"] = sum(physics) / max(1, len(physics))
             per["recording"] = 2.0 * sum(writes) / max(1, len(writes))  # log.csv + timing.csv rows
-            per["period"] = m["wall_time_s"] * 1e3 / steps
+            per["period"] = ((m["wall_time_s"] - half["wall_time_s"]) * 1e3
+                             / max(1, steps - half["steps"]))
             for k, v in per.items():
                 stages[k].append(v)
-            rtf.append(m["sim_time_s"] / m["wall_time_s"])
+            rtf.append(1e3 / (RENDERED["camera"]["rate_hz"] * per["period"]))  # steady state
     med = {k: _median(v) for k, v in stages.items()}
     period = med.pop("period")
     return {"available": True, "stop_reason": stop, "stages_ms": med, "period_ms": period,

@@ -186,12 +186,22 @@ def homography_rms(pa: np.ndarray, pb: np.ndarray) -> float:
     return _homography_rms(qa, qb) / Tb[0, 0]
 
 
+def _dlt_maps() -> tuple[np.ndarray, np.ndarray]:
+    """9x9 maps from w = (X, u X, v X) to the DLT's two rows (X, 0, -u X) and (0, X, -v X)."""
+    one, nil = np.eye(3), np.zeros((3, 3))
+    return (np.block([[one, nil, nil], [nil, nil, nil], [nil, -one, nil]]),
+            np.block([[nil, nil, nil], [one, nil, nil], [nil, nil, -one]]))
+
+
+_DLT_U, _DLT_V = _dlt_maps()
+
+
 def _homography_rms(qa: np.ndarray, qb: np.ndarray) -> float:
     """``homography_rms`` of Hartley-normalised points, in their units (divide by the scale of b
     for pixels); at most ``HOMOGRAPHY_POINTS`` of them, an even stride through them.
 
     The DLT's 2N x 9 system A h = 0 (rows [X, 0, -u X] and [0, X, -v X], X = (x, y, 1)) is solved
-    through its 9x9 normal matrix A^T A, assembled in 3x3 blocks without forming A."""
+    through its 9x9 normal matrix A^T A = U G U^T + V G V^T, G = W^T W, without forming A."""
     stride = max(1, len(qa) // HOMOGRAPHY_POINTS)
     if len(qa[::stride]) < 4:
         return math.inf
@@ -199,11 +209,7 @@ def _homography_rms(qa: np.ndarray, qb: np.ndarray) -> float:
     Wt = np.empty((9, Xt.shape[1]))  # W = [X, u X, v X]: W^T W holds every block of A^T A
     Wt[0:3], Wt[3:6], Wt[6:9] = Xt, u * Xt, v * Xt
     G = Wt @ Wt.T
-    M = np.zeros((9, 9))
-    M[0:3, 0:3] = M[3:6, 3:6] = G[0:3, 0:3]
-    M[0:3, 6:9], M[3:6, 6:9] = -G[0:3, 3:6], -G[0:3, 6:9]
-    M[6:9, 0:3], M[6:9, 3:6] = -G[3:6, 0:3], -G[6:9, 0:3]
-    M[6:9, 6:9] = G[3:6, 3:6] + G[6:9, 6:9]
+    M = _DLT_U @ G @ _DLT_U.T + _DLT_V @ G @ _DLT_V.T
     q = least_eigenvector(M).reshape(3, 3) @ Xt
     with np.errstate(divide="ignore", invalid="ignore"):
         ex, ey = q[0] / q[2] - u, q[1] / q[2] - v

@@ -190,8 +190,9 @@ class PointsSensing:
 
     def _pair(self, a: tuple[np.ndarray, np.ndarray], b: tuple[np.ndarray, np.ndarray]) -> PairEstimate:
         both = a[1] & b[1]
-        if both.sum() < self.min_points:
-            return PairEstimate(NAN, NAN, int(both.sum()), 0, False, "too few correspondences")
+        n = int(np.count_nonzero(both))
+        if n < self.min_points:
+            return PairEstimate(NAN, NAN, n, 0, False, "too few correspondences")
         return pair_epipoles(a[0][both], b[0][both], self.method)
 
     def start(self, c1: Pose) -> tuple[float, float]:
