@@ -195,12 +195,6 @@ def depth_gain(phi1_minus_psi12: float, phi2_minus_psi12: float, d12: float, alp
 # --- epipoles from the fundamental matrix -------------------------------------------------------
 
 
-def null_vector(A: np.ndarray) -> np.ndarray:
-    """Unit right null vector of a 3x3 matrix (last right singular vector)."""
-    _, _, vt = np.linalg.svd(A)
-    return vt[-1]
-
-
 def epipoles_from_F(F: np.ndarray) -> tuple[float, float]:
     """x-coordinates of the two epipoles of F, where x_b^T F x_a = 0 for points x_a, x_b.
 

@@ -22,3 +22,14 @@ def run_cli(*args: str, timeout: float = 600.0) -> subprocess.CompletedProcess:
 @pytest.fixture
 def cli():
     return run_cli
+
+
+@pytest.fixture(scope="session")
+def render_backend() -> str:
+    """The off-screen GL backend of this machine; skips the test where none renders."""
+    from epivs_mj.rendering import RenderBackendError, select_backend
+
+    try:
+        return select_backend()
+    except RenderBackendError as exc:  # pragma: no cover - depends on the machine
+        pytest.skip(str(exc))

@@ -14,14 +14,7 @@ from epivs_mj import loop, scenario
 LAB = SCENARIOS / "rendered" / "lab_direct.toml"
 
 
-@pytest.fixture(scope="module", autouse=True)
-def _backend():
-    from epivs_mj.rendering import RenderBackendError, select_backend
-
-    try:
-        select_backend()
-    except RenderBackendError as exc:  # pragma: no cover - depends on the machine
-        pytest.skip(str(exc))
+pytestmark = pytest.mark.usefixtures("render_backend")
 
 
 def test_same_rendered_scenario_and_seed_give_identical_logs(tmp_path):
@@ -87,12 +80,11 @@ def test_partial_occlusion_still_converges(tmp_path):
 
 
 def test_a_stop_short_of_the_target_is_not_called_converged(tmp_path):
-    """Near the optical axis with 0.5 px noise and a loose stop_px the law's |e12 - e13| stop fires
-    short of the target (11 cm; depth is barely observable there); the image check names it instead
-    of 'converged'."""
-    start = ["start.x=0.25", "start.z=-4.0", "start.phi_deg=3.576334", "camera.noise_px=0.5",
-             "controller.stop_px=1.0", "controller.stop_heading_px=4.0", "duration_s=45.0"]
+    """6 m away the lab's T_s = 15 s ends step 1 off the target's axis; the law's |e12 - e13| stop
+    then holds on the line C1-C3, metres short of the target (as in tests/test_workspace.py with
+    exact epipoles); the image check names it instead of 'converged'."""
+    start = ["start.x=2.5366", "start.z=-5.6564", "start.phi_deg=22.053"]
     m = loop.run(scenario.load(LAB, start), tmp_path)
     assert m["stop_reason"] == "stopped_short" and not m["converged"], m["message"]
-    assert m["final_error"]["position_m"] > 0.05
+    assert m["final_error"]["position_m"] > 1.0
     assert "px RMS from the target image" in m["message"]

@@ -21,14 +21,7 @@ STARTS = [(-1.5, -4.0, -20.0), (1.5, -4.0, 20.0), (-1.2, -1.2, 0.0), (1.2, -1.2,
           (1.5, -1.6, 0.0), (-0.9, -1.2, -8.0)]
 
 
-@pytest.fixture(scope="module", autouse=True)
-def _backend():
-    from epivs_mj.rendering import RenderBackendError, select_backend
-
-    try:
-        select_backend()
-    except RenderBackendError as exc:  # pragma: no cover - depends on the machine
-        pytest.skip(str(exc))
+pytestmark = pytest.mark.usefixtures("render_backend")
 
 
 def _epipole_errors(log: list[dict], alpha: float) -> dict[str, list[float]]:

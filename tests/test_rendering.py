@@ -36,16 +36,6 @@ def test_corners_visible_everywhere_in_workspace():
     assert min(counts) >= 200, min(counts)
 
 
-@pytest.fixture(scope="module")
-def render_backend() -> str:
-    from epivs_mj.rendering import RenderBackendError, select_backend
-
-    try:
-        return select_backend()
-    except RenderBackendError as exc:  # pragma: no cover - depends on the machine
-        pytest.skip(str(exc))
-
-
 CAMERAS = [Camera(), Camera(principal_px=(20.0, -12.0)), Camera(focal_mm=8.0)]
 POSES = [Pose(0.0, 0.0, 0.0), Pose(0.8, -2.5, math.radians(25.0)),
          Pose(-1.5, -1.2, math.radians(-60.0)), Pose(1.5, -4.0, math.radians(5.0))]

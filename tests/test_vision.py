@@ -21,14 +21,9 @@ CAM = Camera()
 
 
 @pytest.fixture(scope="module")
-def plant():
+def plant(render_backend):
     from epivs_mj.plant_mujoco import MujocoPlant
-    from epivs_mj.rendering import RenderBackendError, select_backend
 
-    try:
-        select_backend()
-    except RenderBackendError as exc:  # pragma: no cover - depends on the machine
-        pytest.skip(str(exc))
     p = MujocoPlant(CAM)
     yield p
     p.close()
