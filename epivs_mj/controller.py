@@ -24,9 +24,10 @@ the target leaves the |phi2 - psi2| < T_h band instead of staying in it forever;
 replaces sign() by a saturation of that width (0 keeps the paper's sign()); ``step2_early_frac``
 ends step 1 early when e23, e32 cannot be measured late in step 1 (the I2-I3 pair loses its
 parallax as the robot nears C3) while e12, e21 can, instead of holding a stale command;
-``step2_no_parallax`` does so at any time in step 1 once the sensing reports that I2-I3 has no
-parallax left (the robot is near C3: from some starts, and with image noise, the path of (18) gets
-there well before T).
+``step2_early_periods`` asks for that many periods in a row without them (one frame without
+e23, e32 is a glitch, not the end of the parallax); ``step2_no_parallax`` ends step 1 at any time
+once the sensing reports that I2-I3 has no parallax left (the robot is near C3: from some
+starts, and with image noise, the path of (18) gets there well before T).
 """
 
 from __future__ import annotations
@@ -72,6 +73,7 @@ class Gains:
     stop_heading_px: float = 1.5
     step2_early_frac: float = 1.0
     step2_no_parallax: bool = False
+    step2_early_periods: int = 1
 
 
 class Measured(NamedTuple):
@@ -174,6 +176,7 @@ class EpipolarSMC:
         self._xi0 = 0.0
         self._t_prev = 0.0
         self._use_ar = False
+        self._lost = 0  # consecutive periods without the epipoles the current step needs
         self._last = Command(0.0, 0.0, 0.0, 0.0, 1, "hold", 0.0, 0.0)
         self._d_last = (gains.d23_e, gains.d12_e)
 
@@ -201,6 +204,7 @@ class EpipolarSMC:
         self._xi0 = 0.0
         self._t_prev = 0.0
         self._use_ar = False
+        self._lost = 0
         self._d_last = (g.d23_e, g.d12_e)
 
     # -- one period ------------------------------------------------------------------------------
@@ -209,9 +213,11 @@ class EpipolarSMC:
         """The command for the period starting at time ``t`` (s) from the measured epipoles."""
         g = self.g
         needed = (m.e23, m.e32) if self.step == 1 and t < g.T else (m.e12, m.e21)
-        early = t >= g.step2_early_frac * g.T or (g.step2_no_parallax and m.no_parallax23)
-        if (self.step == 1 and early and not all(map(math.isfinite, needed))
-                and math.isfinite(m.e12) and math.isfinite(m.e21)):
+        self._lost = self._lost + 1 if not all(map(math.isfinite, needed)) else 0
+        early = ((t >= g.step2_early_frac * g.T and self._lost >= g.step2_early_periods)
+                 or (g.step2_no_parallax and m.no_parallax23))
+        if (self.step == 1 and early and self._lost and math.isfinite(m.e12)
+                and math.isfinite(m.e21)):
             return self._enter_step2(t, m)  # I2-I3 unmeasurable near C3: step 2 now
         if not all(math.isfinite(e) for e in needed):
             # No usable measurement: hold the last command (the loop stops after a while).

@@ -43,7 +43,7 @@ def gains_of(scn: Scenario) -> Gains:
         boundary_px=c.boundary_px, distances=c.distances, anti_windup=c.anti_windup,
         aligned_tol_px=c.aligned_tol_px, final_heading=c.final_heading,
         stop_heading_px=c.stop_heading_px, step2_early_frac=c.step2_early_frac,
-        step2_no_parallax=c.step2_no_parallax,
+        step2_no_parallax=c.step2_no_parallax, step2_early_periods=c.step2_early_periods,
     )
 
 

@@ -119,6 +119,9 @@ class ControllerSpec:
     step2_early_frac: float = _f(1.0, "step 2 may start from this fraction of T_s on when e23, e32 "
                                  "are not measurable (I2-I3 without parallax near C3) but e12, e21 "
                                  "are (1 = never early, the paper)", gt=0.0, le=1.0)
+    step2_early_periods: int = _f(1, "step2_early_frac starts step 2 only after this many control "
+                                  "periods in a row without e23, e32 (a one-frame dropout is a "
+                                  "glitch, not the end of the parallax)", ge=1)
     step2_no_parallax: bool = _f(False, "step 2 starts at once, at any time in step 1, when the I2-I3 "
                                  "pair has lost its parallax (a homography explains it: the robot "
                                  "is near C3) while e12, e21 are measurable (false = the paper)")

@@ -188,6 +188,18 @@ def test_step2_early_when_i2_i3_is_unmeasurable_late_in_step1(frac, step, mode):
     assert cmd.store_aligned == (step == 2)
 
 
+def test_step2_early_waits_for_a_loss_that_lasts():
+    """With step2_early_periods = 3 a one-frame dropout late in step 1 holds (a glitch), and three
+    periods in a row without e23, e32 start step 2."""
+    ctl = c.EpipolarSMC(c.Gains(T=10.0, step2_early_frac=0.7, step2_early_periods=3))
+    ctl.reset(e13=-60.0, e31=-30.0, e23_0=-40.0, e32_0=-120.0)
+    ctl(0.0, c.Measured(-40.0, -120.0, math.nan, math.nan))
+    lost = c.Measured(math.nan, math.nan, -55.0, -20.0)
+    assert ctl(8.0, lost).mode == "hold"
+    assert ctl(8.1, c.Measured(-30.0, -100.0, -55.0, -20.0)).step == 1  # measured again
+    assert [ctl(t, lost).step for t in (8.2, 8.3, 8.4)] == [1, 1, 2]
+
+
 @pytest.mark.parametrize("on,step,mode", [(False, 1, "hold"), (True, 2, "depth_e21")])
 def test_step2_at_once_when_i2_i3_has_no_parallax(on, step, mode):
     """With step2_no_parallax, an I2-I3 pair reported without parallax (near C3) starts step 2 at
