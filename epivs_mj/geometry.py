@@ -76,15 +76,12 @@ class Camera:
         Returns (uv, visible): uv (N, 2) centre-relative pixels, visible (N,) bool for points in
         front of the camera and inside the image.
         """
-        p = np.asarray(points, dtype=float)
-        dx, dz = p[:, 0] - pose.x, p[:, 2] - pose.z
-        c, s = math.cos(pose.phi), math.sin(pose.phi)
-        zc = c * dz - s * dx  # camera frame as in world_to_camera, without stacking it
-        uv = np.empty((len(p), 2))
+        xc, yc, zc = world_to_camera(pose, points).T
+        uv = np.empty((len(zc), 2))
         with np.errstate(divide="ignore", invalid="ignore"):
             k = self.alpha / zc
-            uv[:, 0] = k * (c * dx + s * dz) + self.principal_px[0]
-            uv[:, 1] = k * p[:, 1] + self.principal_px[1]
+            uv[:, 0] = k * xc + self.principal_px[0]
+            uv[:, 1] = k * yc + self.principal_px[1]
         visible = ((zc > 1e-6) & (np.abs(uv[:, 0]) < self.width / 2.0)
                    & (np.abs(uv[:, 1]) < self.height / 2.0))
         return uv, visible
@@ -101,7 +98,9 @@ def world_to_camera(pose: Pose, points: np.ndarray) -> np.ndarray:
     dx = p[:, 0] - pose.x
     dz = p[:, 2] - pose.z
     c, s = math.cos(pose.phi), math.sin(pose.phi)
-    return np.column_stack((c * dx + s * dz, p[:, 1], -s * dx + c * dz))
+    out = np.empty((len(p), 3))
+    out[:, 0], out[:, 1], out[:, 2] = c * dx + s * dz, p[:, 1], -s * dx + c * dz
+    return out
 
 
 def epipole(a: Pose, b: Pose, alpha: float) -> float:

@@ -48,7 +48,7 @@ from typing import NamedTuple
 
 import numpy as np
 
-from .geometry import Camera, Pose
+from .geometry import TARGET, Camera, Pose
 
 #: Height of the onboard (and target) camera's optical centre above the floor (m). Must match
 #: the ``onboard`` camera of ``models/p3dx/p3dx.xml`` (a test checks).
@@ -367,9 +367,16 @@ def shared_corners(camera: Camera, pose: Pose, margin_px: float = 0.0) -> int:
     The paper assumes enough of the target scene in view all along the path (sec. 4): with a
     conventional camera that holds while the robot's heading stays within about one field of view
     of the target's (see ``rendered_workspace``)."""
-    both = visible_corners(camera, pose, margin_px) & visible_corners(camera, Pose(0.0, 0.0, 0.0),
-                                                                       margin_px)
-    return int(both.sum())
+    return int(np.count_nonzero(visible_corners(camera, pose, margin_px)
+                                & _target_view(camera, margin_px)))
+
+
+@cache
+def _target_view(camera: Camera, margin_px: float) -> np.ndarray:
+    """``visible_corners`` at the target C3, once per camera (read-only)."""
+    vis = visible_corners(camera, TARGET, margin_px)
+    vis.setflags(write=False)
+    return vis
 
 
 #: Largest bearing-plus-heading-offset (deg) of a rendered-workspace start; see ``rendered_workspace``.

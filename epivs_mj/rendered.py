@@ -105,9 +105,9 @@ class RenderedSensing:
         order = np.argsort(ids, kind="stable")
         return Corners(np.asarray(ids)[order], p[order])
 
-    def _pair(self, name: str, a: Corners, b: Corners) -> PairEstimate:
-        """Epipoles (e_ab, e_ba) of two identified point sets, with the guards of the module."""
-        pa, pb = a.matched(b)
+    def _pair(self, name: str, pa: np.ndarray, pb: np.ndarray) -> PairEstimate:
+        """Epipoles (e_ab, e_ba) of matched positions (``Corners.matched``), with the guards of
+        the module."""
         n = len(pa)
         if n < self.min_n:
             return PairEstimate(NAN, NAN, n, 0, False, f"{n} correspondences < {self.min_n}")
@@ -143,13 +143,13 @@ class RenderedSensing:
                     f"vision.min_corners = {self.min_n}: the patterns are not in view")
         self._i3 = self._measured(np.fromiter(i3, int, len(i3)), np.array(list(i3.values())))
         self._i1 = self._measured(self.tracker.ids, self.tracker.pts)
-        shared = len(self._i1.matched(self._i3)[0])
+        shared = len(np.intersect1d(self._i1.ids, self._i3.ids, assume_unique=True))
         if shared < self.min_n:
             raise SensingFailure(
                 "too_few_features", f"the initial image I1 shares {shared} identified corners with "
                 f"the target image I3, fewer than vision.min_corners = {self.min_n}: the patterns "
                 "that the target sees are out of view from this start")
-        p13 = self._pair("13", self._i1, self._i3)
+        p13 = self._pair("13", *self._i1.matched(self._i3))
         if not p13.valid:
             raise SensingFailure("degenerate_geometry", f"I1-I3 ({p13.n} correspondences): "
                                  f"{p13.reason}")
@@ -169,9 +169,10 @@ class RenderedSensing:
                 "lost_features", f"the current image tracks {len(self.tracker)} corners, fewer than "
                 f"vision.min_corners = {self.min_n}")
         self._i2 = self._measured(self.tracker.ids, self.tracker.pts)
-        p23 = self._pair("23", self._i2, self._i3)
-        p12 = self._pair("12", self._i1, self._i2)
-        par = self._pair("22ar", self._i2, self._ar) if self._ar is not None else None
+        p2, p3 = self._i2.matched(self._i3)  # for the I2-I3 pair and the arrival check
+        p23 = self._pair("23", p2, p3)
+        p12 = self._pair("12", *self._i1.matched(self._i2))
+        par = self._pair("22ar", *self._i2.matched(self._ar)) if self._ar is not None else None
         t3 = time.perf_counter()
         if self._first and not p23.valid:  # the controller cannot start from a NaN e23(0), e32(0)
             raise SensingFailure("degenerate_geometry", f"I2-I3 at the start: {p23.reason}")
@@ -179,7 +180,6 @@ class RenderedSensing:
         problems = [f"I2-I3: {p23.reason}" if not p23.valid else "",
                     f"I1-I2: {p12.reason}" if not p12.valid else "",
                     f"I2-I2ar: {par.reason}" if par is not None and not par.valid else ""]
-        p2, p3 = self._i2.matched(self._i3)
         match = self._match = rms_distance(p2, p3) if len(p2) else NAN
         r = Reading(
             e23=p23.e_ab, e32=p23.e_ba, e12=p12.e_ab, e21=p12.e_ba,

@@ -188,12 +188,17 @@ class PointsSensing:
             vis = self.occlusion.mask(uv, vis)
         return uv, vis
 
-    def _pair(self, a: tuple[np.ndarray, np.ndarray], b: tuple[np.ndarray, np.ndarray]) -> PairEstimate:
+    @staticmethod
+    def _matched(a: tuple[np.ndarray, np.ndarray],
+                 b: tuple[np.ndarray, np.ndarray]) -> tuple[np.ndarray, np.ndarray]:
+        """Positions (M, 2) in two images of the points visible in both."""
         both = a[1] & b[1]
-        n = int(np.count_nonzero(both))
-        if n < self.min_points:
-            return PairEstimate(NAN, NAN, n, 0, False, "too few correspondences")
-        return pair_epipoles(a[0][both], b[0][both], self.method)
+        return a[0][both], b[0][both]
+
+    def _pair(self, pa: np.ndarray, pb: np.ndarray) -> PairEstimate:
+        if len(pa) < self.min_points:
+            return PairEstimate(NAN, NAN, len(pa), 0, False, "too few correspondences")
+        return pair_epipoles(pa, pb, self.method)
 
     def start(self, c1: Pose) -> tuple[float, float]:
         self._i3 = self.image(TARGET)
@@ -203,7 +208,7 @@ class PointsSensing:
             raise SensingFailure("too_few_features", "the target image sees too few points")
         if self._i1[1].sum() < self.min_points:
             raise SensingFailure("too_few_features", "the initial image sees too few points")
-        p13 = self._pair(self._i1, self._i3)
+        p13 = self._pair(*self._matched(self._i1, self._i3))
         if not p13.valid:
             raise SensingFailure("degenerate_geometry", f"I1-I3: {p13.reason}")
         return p13.e_ab, p13.e_ba
@@ -212,13 +217,13 @@ class PointsSensing:
         t0 = time.perf_counter()
         self._i2 = self.image(c2)
         t1 = time.perf_counter()
-        p23 = self._pair(self._i2, self._i3)
-        p12 = self._pair(self._i1, self._i2)
-        par = self._pair(self._i2, self._ar) if self._ar is not None else INVALID
+        p2, p3 = self._matched(self._i2, self._i3)  # for the I2-I3 pair and the arrival check
+        p23 = self._pair(p2, p3)
+        p12 = self._pair(*self._matched(self._i1, self._i2))
+        par = self._pair(*self._matched(self._i2, self._ar)) if self._ar is not None else INVALID
         t2 = time.perf_counter()
         problem = "" if p23.valid else f"I2-I3: {p23.reason}"
-        both = self._i2[1] & self._i3[1]
-        match = self._match = rms_distance(self._i2[0][both], self._i3[0][both]) if both.any() else NAN
+        match = self._match = rms_distance(p2, p3) if len(p2) else NAN
         return Reading(
             e23=p23.e_ab, e32=p23.e_ba, e12=p12.e_ab, e21=p12.e_ba, e22ar=par.e_ab, e2ar2=par.e_ba,
             n12=p12.n, n23=p23.n, n22ar=par.n,
