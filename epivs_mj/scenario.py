@@ -76,6 +76,9 @@ class CameraSpec:
 # --- the baseline laws' gains (``controller.law``; one sub-table of [controller] each) ---------
 
 
+#: The worlds ``scene`` picks from (``world.scene_path``).
+SCENES = ("lab", "route")
+
 #: The laws ``controller.law`` picks from (``epivs_mj.laws``, one module each).
 LAWS = ("becerra2011", "becerra2008", "mariottini2007", "pbvs")
 
@@ -237,6 +240,9 @@ class Scenario:
                       choices=("exact", "points", "rendered"))
     plant: str = _f("kinematic", "kinematic (unicycle, eq. 2) or mujoco",
                     choices=("kinematic", "mujoco"))
+    scene: str = _f("lab", "the MuJoCo world: lab (models/p3dx/scene.xml, the target at the origin) "
+                    "or route (models/p3dx/scene_route.xml, a room for taught routes)",
+                    choices=SCENES)
     start: StartSpec = field(default_factory=StartSpec)
     camera: CameraSpec = field(default_factory=CameraSpec)
     controller: ControllerSpec = field(default_factory=ControllerSpec)
