@@ -18,6 +18,7 @@ import time
 from pathlib import Path
 
 from . import record, shipped
+from .route import RouteError
 from .scenario import ScenarioError, check_runnable, keys_markdown, load
 
 EXIT_CONVERGED, EXIT_NOT_CONVERGED, EXIT_BAD_INPUT = 0, 1, 2
@@ -94,6 +95,25 @@ def cmd_run(args: argparse.Namespace) -> int:
     return EXIT_CONVERGED if metrics["converged"] else EXIT_NOT_CONVERGED
 
 
+def cmd_teach(args: argparse.Namespace) -> int:
+    """Drive a route's waypoints and store its key images (``epivs_mj.route.teach``)."""
+    from .route import teach
+
+    path = shipped.resolve(args.scenario)
+    scn = load(path, args.set)
+    check_runnable(scn, path.name)
+    if not scn.route.waypoints:
+        raise BadInput(f"{args.scenario}: route.waypoints: a path to teach is needed")
+    if scn.plant != "mujoco":
+        raise BadInput(f"{args.scenario}: plant: key images are rendered on the mujoco plant")
+    out = record.prepare_out(args.out)
+    t0 = time.perf_counter()
+    route = teach(scn, images=True, out=out)
+    print(f"{scn.name}: {len(route.keys)} keys over {len(route.path)} taught poses, wall "
+          f"{time.perf_counter() - t0:.2f} s -> {out / 'keys.json'}")
+    return 0
+
+
 def cmd_plot(args: argparse.Namespace) -> int:
     run_dir = Path(args.run_dir)
     if not (run_dir / "log.csv").is_file():
@@ -165,6 +185,12 @@ def build_parser() -> argparse.ArgumentParser:
                    help="frame rate of video.mp4 (default: camera.rate_hz, i.e. real time)")
     r.set_defaults(func=cmd_run)
 
+    t = sub.add_parser("teach", help="drive a route's waypoints and store its key images")
+    t.add_argument("scenario", help="scenario TOML file with [route] waypoints, or a shipped name")
+    t.add_argument("--out", required=True, help="folder for keys.json and the key images")
+    t.add_argument("--set", action="append", default=[], metavar="KEY=VALUE")
+    t.set_defaults(func=cmd_teach)
+
     pl = sub.add_parser("plot", help="rebuild a run's plots/ from its log.csv")
     pl.add_argument("run_dir")
     pl.add_argument("--plot-format", action="append", default=None, choices=("png", "svg", "pdf"))
@@ -194,7 +220,7 @@ def main(argv: list[str] | None = None) -> int:
     args = parser.parse_args(argv)
     try:
         return args.func(args)
-    except (ScenarioError, BadInput, record.OutputFolderError) as exc:
+    except (ScenarioError, BadInput, record.OutputFolderError, RouteError) as exc:
         print(f"epivs-mj: error: {exc}", file=sys.stderr)
         return EXIT_BAD_INPUT
     except KeyboardInterrupt:

@@ -8,6 +8,11 @@ of ``log.csv``; a last row holds the final state. The run ends with a named ``st
 ``physics_warning``, ``diverged`` (moving away from the target, ``limits.diverge_*``),
 ``interrupted``, ``error``, or ``stopped_short`` (the law's stop condition met
 while the current image is still far from the target image, see ``controller.stop_image_px``).
+
+A scenario with a ``[route]`` repeats a taught route key by key (``epivs_mj.route``): the target
+of each period is the current key (the guards measure from it), log.csv gains a ``key`` column,
+``converged`` means the last key's stop, and a key that cannot be matched ends the run with
+``lost_key``.
 """
 
 from __future__ import annotations
@@ -26,6 +31,8 @@ from .faults import Occlusion, jittered_latency
 from .geometry import Pose
 from .laws import make_law, needs_of
 from .plant import Plant
+from .route import Route, RouteError, RouteLaw, aim, distance_to_path, path_length
+from .route import for_scenario as route_of
 from .scenario import Scenario, dumps
 from .sensing import ExactSensing, PointsSensing, Reading, Sensing, SensingFailure, paper_points
 
@@ -55,7 +62,7 @@ def point_cloud(scn: Scenario) -> np.ndarray:
     """The 3D points of ``sensing = "points"``: the paper's cloud or the MuJoCo scene's corners."""
     cloud = scn.points.cloud
     if cloud == "auto":
-        cloud = "patterns" if scn.plant == "mujoco" else "paper"
+        cloud = "patterns" if scn.plant == "mujoco" or scn.route.active else "paper"
     if cloud == "paper":
         return paper_points()
     from .patterns import pattern_corners
@@ -67,7 +74,7 @@ def make_sensing(scn: Scenario, plant: Plant, rng: np.random.Generator) -> Sensi
     """The sensing the scenario names."""
     cam = scn.camera.camera
     if scn.sensing == "exact":
-        want = scn.controller.stop_image_px > 0.0 or needs_of(scn).scale
+        want = scn.controller.stop_image_px > 0.0 or needs_of(scn).scale or scn.route.active
         points = point_cloud(scn) if want else None
         return ExactSensing(cam, scn.camera.noise_px, rng, points)
     if scn.sensing == "points":
@@ -135,7 +142,8 @@ class Run:
         wall0 = time.perf_counter()
         self.out.mkdir(parents=True, exist_ok=True)
         record.write_atomic(self.out / "scenario.toml", dumps(scn))
-        log = record.LogWriter(self.out / "log.csv")
+        columns = record.COLUMNS + (("key",) if scn.route.active else ())
+        log = record.LogWriter(self.out / "log.csv", columns)
         self._timing = record.LogWriter(self.out / "timing.csv", record.TIMING_COLUMNS)
         stats = _Stats()
         plant = None
@@ -148,6 +156,8 @@ class Run:
             reason, message = exc.reason, str(exc)
         except AlignedStartError as exc:
             reason, message = "aligned_start", str(exc)
+        except RouteError as exc:
+            reason, message = "error", str(exc)
         except Exception as exc:  # noqa: BLE001 - a run never ends in a traceback; say what happened
             first = (str(exc).strip().splitlines() or [""])[0]  # one line (OpenCV's span several)
             reason, message = "error", f"{type(exc).__name__}: {first}"
@@ -175,7 +185,11 @@ class Run:
         n_end = round(scn.duration_s / dt)
         max_hold = max(1, round(MAX_HOLD_S * scn.camera.rate_hz))
 
-        start = scn.start.pose
+        route = self.route = route_of(scn, self.out / "keys") if scn.route.active else None
+        stats.route = route
+        start = route.start if route is not None else scn.start.pose
+        target = route.keys[0].pose if route is not None else Pose(0.0, 0.0, 0.0)
+        stats.target = target
         plant.reset(start)
         stats.pose = start
         stats.travel(start)
@@ -190,15 +204,28 @@ class Run:
                                   scn.camera.camera, start, plant, sensing)
         frng = np.random.default_rng([scn.seed, 1])  # faults draw apart from the image noise
         jitter = round(f.latency_jitter_s / dt)
-        ctrl = make_law(scn)
+        ctrl = make_law(scn) if route is None else RouteLaw(gains_of(scn), scn.route)
         sensing.needs = ctrl.needs
-        e13, e31 = sensing.start(start)
+        if route is not None:
+            aim(sensing, route.keys[0])
+        try:
+            e13, e31 = sensing.start(start)
+        except SensingFailure as exc:
+            if route is None or exc.reason != "too_few_features":
+                raise
+            raise SensingFailure("lost_key", f"key 0: {exc}") from None
         stats.e13, stats.e31 = e13, e31
         reading = sensing.measure(start)
-        ctrl.reset(e13, e31, reading)
+        if route is not None:
+            ctrl.begin(0.0, e13, e31, reading, last=len(route.keys) == 1)
+        else:
+            ctrl.reset(e13, e31, reading)
         retreats = getattr(ctrl, "retreats", False)
+        key = 0  # the route's current key
 
-        start_dist = closest = math.hypot(start.x, start.z)
+        start_dist = closest = math.hypot(start.x - target.x, start.z - target.z)
+        if route is not None:
+            start_dist = max(start_dist, scn.route.key_spacing_m)
         # With a latency of a period or more, frame k + 1 depends only on commands already queued
         # at t_k: the sensing may render it while it measures frame k (``RenderedSensing.ahead``).
         ahead = getattr(sensing, "ahead", None) if lat >= period else None
@@ -220,6 +247,18 @@ class Run:
                     reading = sensing.measure(plant.pose())
             c0 = time.perf_counter()
             cmd = ctrl(t, reading)
+            while route is not None and ctrl.reached:  # on to the next key, without stopping
+                stats.reached(key, t)
+                key += 1
+                target = stats.target = route.keys[key].pose
+                stats.key = key
+                e13, e31, reading = sensing.retarget(route.keys[key])  # may end it: lost_key
+                ctrl.begin(t, e13, e31, reading, last=key == len(route.keys) - 1)
+                cmd = ctrl(t, reading)
+                start_dist = max(math.hypot(plant.pose().x - target.x, plant.pose().z - target.z),
+                                 scn.route.key_spacing_m)
+                closest = start_dist
+            stats.key = key
             control_ms = (time.perf_counter() - c0) * 1e3
             if cmd.store_aligned:
                 sensing.store_aligned()
@@ -237,10 +276,15 @@ class Run:
                             f"is {match:.1f} px RMS from the target image "
                             f"(> controller.stop_image_px = {lim:g})")
                 law = scn.controller.law
+                if route is not None:
+                    stats.reached(key, t)
+                    return "converged", f"the last of {len(route.keys)} keys reached"
                 return "converged", ("|e12 - e13| below controller.stop_px" if law == "becerra2011"
                                      else f"the stop condition of controller.law = {law} holds")
             holds = holds + 1 if cmd.mode == "hold" else 0
             if holds >= max_hold:
+                if route is not None and "I2-I3" in reading.problem:
+                    return "lost_key", f"key {key}: {reading.problem}"
                 lost = "too few" in reading.problem
                 return ("lost_features" if lost else "invalid_epipole",
                         reading.problem or "no usable epipole for a second")
@@ -258,7 +302,7 @@ class Run:
             warn = plant.warning()
             if warn:
                 return "physics_warning", warn
-            dist = math.hypot(pose.x, pose.z)
+            dist = math.hypot(pose.x - target.x, pose.z - target.z)
             if dist > scn.limits.max_distance_m:
                 return "left_workspace", f"more than {scn.limits.max_distance_m:g} m from the target"
             closest = min(closest, dist)
@@ -280,7 +324,7 @@ class Run:
             "e13": e13, "e31": e31, "e23": reading.e23, "e32": reading.e32, "e12": reading.e12,
             "e21": reading.e21, "e22ar": reading.e22ar, "e2ar2": reading.e2ar2,
             "e23_ref": cmd.e23_ref, "e32_ref": cmd.e32_ref,
-            "wl_cmd": wl_c, "wr_cmd": wr_c, "wl": wl, "wr": wr,
+            "wl_cmd": wl_c, "wr_cmd": wr_c, "wl": wl, "wr": wr, "key": stats.key,
             "n12": reading.n12, "n23": reading.n23, "n22ar": reading.n22ar,
             "inliers12": reading.inliers12, "inliers23": reading.inliers23,
             "inliers22ar": reading.inliers22ar, "match23_px": reading.match23_px,
@@ -318,6 +362,15 @@ class _Stats:
         self.path = self.reverse = 0.0
         self._last_pose: Pose | None = None
         self.min_matches: int | None = None
+        self.target = Pose(0.0, 0.0, 0.0)  # the current target: C3, or the route's current key
+        self.route: Route | None = None
+        self.key = 0
+        self.reached_at: list[tuple[int, float]] = []  # (key, t) as each key is reached
+        self.driven: list[tuple[float, float]] = []
+
+    def reached(self, key: int, t: float) -> None:
+        """Key ``key`` of the route reached at time ``t``."""
+        self.reached_at.append((key, t))
 
     def travel(self, pose: Pose) -> None:
         """Add the chord from the last pose to ``pose`` (sampled once per control period) to the path
@@ -325,6 +378,8 @@ class _Stats:
         heading halfway between the two poses (for a unicycle arc, the chord's own direction) is
         negative."""
         last, self._last_pose = self._last_pose, pose
+        if self.route is not None:
+            self.driven.append((pose.x, pose.z))
         if last is None:
             return
         dx, dz = pose.x - last.x, pose.z - last.z
@@ -354,10 +409,12 @@ class _Stats:
 
     def metrics(self, scn: Scenario, reason: str, message: str, wall: float) -> dict:
         p = self.pose
-        pos = math.hypot(p.x, p.z)
-        head = abs(math.degrees(_wrap(p.phi)))
-        d0 = math.hypot(scn.start.x, scn.start.z)
-        return {
+        goal = self.route.keys[-1].pose if self.route is not None else self.target
+        pos = math.hypot(p.x - goal.x, p.z - goal.z)
+        head = abs(math.degrees(_wrap(p.phi - goal.phi)))
+        d0 = math.hypot(scn.start.x, scn.start.z) if self.route is None else path_length(
+            self.route.path)
+        out = {
             "name": scn.name,
             "law": scn.controller.law,
             "converged": reason == "converged",
@@ -388,6 +445,20 @@ class _Stats:
             "sensing": scn.sensing,
             "plant": scn.plant,
         }
+        if self.route is not None:
+            r = self.route
+            dev = distance_to_path(np.array(self.driven), r.path[:, :2]) if self.driven and len(
+                r.path) else np.array([math.nan])
+            out["route"] = {
+                "keys_total": len(r.keys),
+                "keys_reached": len(self.reached_at),
+                "max_deviation_m": float(np.max(dev)),
+                "length_m": path_length(r.path),
+                "key": self.key,
+                "reached_s": [t for _, t in self.reached_at],
+                "start": {"x_m": r.start.x, "z_m": r.start.z, "phi_deg": math.degrees(r.start.phi)},
+            }
+        return out
 
 
 def run(scn: Scenario, out_dir: Path | str, **kw) -> dict:

@@ -196,6 +196,54 @@ def plot_path(r: RunLog, ax: Axes) -> None:
     _legend(ax)
 
 
+def plot_route(r: RunLog, ax: Axes) -> None:
+    """A route run: the taught and the repeated paths, the keys with their headings (numbered),
+    and where the robot moved on to the next key."""
+    import json
+
+    try:
+        doc = json.loads((r.dir / "keys" / "keys.json").read_text())
+    except (OSError, ValueError):
+        _note(ax, "no keys/keys.json in the run folder")
+        return
+    taught = np.array(doc.get("path") or np.empty((0, 2)), dtype=float).reshape(-1, 2)
+    if len(taught):
+        ax.plot(taught[:, 0], taught[:, 1], "--", color="0.45", lw=1.2, label="taught path")
+    x, z, phi = r.pose_all()
+    ok = np.isfinite(x) & np.isfinite(z)
+    ax.plot(x[ok], z[ok], "-", color="C0", lw=1.5, label="repeated path")
+    keys = doc.get("keys", [])
+    pts = np.array([[k["x_m"], k["z_m"]] for k in keys]).reshape(-1, 2)
+    span = max(float(np.ptp(pts[:, 0])) if len(pts) else 1.0,
+               float(np.ptp(pts[:, 1])) if len(pts) else 1.0, 1.0)
+    size = 0.025 * span
+    for i, k in enumerate(keys):
+        ph = math.radians(k["phi_deg"])
+        ax.add_patch(Polygon(_glyph(k["x_m"], k["z_m"], ph, size), closed=True, fc="C3", ec="k",
+                             lw=0.5, alpha=0.8, label="keys (heading)" if i == 0 else None, zorder=3))
+        ax.annotate(str(k.get("index", i)), (k["x_m"], k["z_m"]), textcoords="offset points",
+                    xytext=(4, 4), fontsize=7, color="C3")
+    key = _col(r.log, "key", r.n)
+    xs, zs = r.c("x"), r.c("z")
+    sw = np.flatnonzero(np.diff(key) != 0) + 1 if key.size > 1 else np.array([], dtype=int)
+    if sw.size:
+        ax.plot(xs[sw], zs[sw], "x", color="C4", ms=7, label="moved on to the next key")
+    if ok.any():
+        ax.add_patch(Polygon(_glyph(x[ok][0], z[ok][0], float(np.nan_to_num(phi[ok][0])), 1.4 * size),
+                             closed=True, fc="C2", ec="k", lw=0.8, label="start", zorder=4))
+    route = r.metrics.get("route", {})
+    if route:
+        ax.text(0.01, 0.01, f"{route.get('keys_reached')} of {route.get('keys_total')} keys reached; "
+                f"largest deviation from the taught path "
+                f"{100 * (route.get('max_deviation_m') or math.nan):.1f} cm", transform=ax.transAxes,
+                fontsize=8, color="0.25")
+    ax.set_xlabel("x (m)")
+    ax.set_ylabel("z (m)")
+    ax.set_aspect("equal", adjustable="datalim")
+    ax.grid(True, alpha=0.3)
+    _legend(ax, "upper right")
+
+
 def _vlines(r: RunLog, ax: Axes, switches: bool = False) -> None:
     """Vertical lines at the step switch (and, if asked, at the decoupling/bounded changes)."""
     if switches:
@@ -395,6 +443,8 @@ def make_plots(run_dir: Path, formats: tuple[str, ...] = ("png",)) -> list[Path]
         ("features", 1, 4.5, "correspondences and inliers", lambda a: plot_features(r, a[0])),
         ("timing", 1, 4.5, "stage costs per period", lambda a: plot_timing(r, a[0])),
     ]
+    if "key" in r.log:  # a route run: its map replaces the path to the one target
+        specs[0] = ("route", 1, 7.0, "route: taught and repeated", lambda a: plot_route(r, a[0]))
     written: list[Path] = []
     for name, nrows, height, what, draw in specs:
         fig, axes = _figure(nrows, height)

@@ -114,6 +114,8 @@ class RenderedSensing:
         self.ahead = self._ahead if self.worker is not None else None
         self._now: int | None = None  # the worker's ticket of the frame the next measure reads
         self._next: int | None = None  # and of the frame after it
+        #: The target image I3 (RGB), when it is given (a route key) rather than rendered at C3.
+        self.target_image: np.ndarray | None = None
 
     # -- helpers -----------------------------------------------------------------------------
 
@@ -167,9 +169,13 @@ class RenderedSensing:
     # -- the Sensing protocol ----------------------------------------------------------------
 
     def start(self, c1: Pose) -> tuple[float, float]:
-        """Render I3 at the target and I1 at ``c1``; return (e13, e31) from the I1-I3 pair."""
-        self.plant.reset(TARGET)
-        i3 = detect_identified(self._render(), self.prm)
+        """Render I3 at the target (or take ``target_image``) and I1 at ``c1``; return (e13, e31)
+        from the I1-I3 pair."""
+        if self.target_image is None:
+            self.plant.reset(TARGET)
+            i3 = detect_identified(self._render(), self.prm)
+        else:
+            i3 = detect_identified(self.target_image, self.prm)
         self.plant.reset(c1)  # exactly a fresh reset at C1: set_pose resets the whole state
         self.tracker = Tracker(self.prm)
         self.tracker.start(self._render())
@@ -195,6 +201,24 @@ class RenderedSensing:
                                  f"{p13.reason}")
         return p13.e_ab, p13.e_ba
 
+    def retarget(self, key) -> tuple[float, float, Reading]:
+        """The next route segment: the current image's corners become I1, the key's image
+        (``key.image``, RGB) the target I3; (e13, e31) and the current image's reading against it."""
+        i3 = detect_identified(key.image, self.prm)
+        self._i3 = self._measured(np.fromiter(i3, int, len(i3)), np.array(list(i3.values())))
+        self._i1, self._ar, self._last = self._i2, None, {}
+        shared = len(np.intersect1d(self._i1.ids, self._i3.ids, assume_unique=True))
+        if shared < self.min_n:
+            raise SensingFailure("lost_key", f"key {key.index} shares {shared} identified corners "
+                                 f"with the current view, fewer than vision.min_corners = "
+                                 f"{self.min_n}")
+        p13 = self._pair("13", *self._i1.matched(self._i3))
+        if not p13.valid:
+            raise SensingFailure("lost_key", f"key {key.index}: I1-I3 ({p13.n} correspondences): "
+                                 f"{p13.reason}")
+        self._first = True
+        return p13.e_ab, p13.e_ba, self._read(*([time.perf_counter()] * 3))
+
     def measure(self, c2: Pose) -> Reading:
         """Render I2 and measure; ``c2`` (the true pose) is not used."""
         del c2
@@ -213,6 +237,11 @@ class RenderedSensing:
                 "lost_features", f"the current image tracks {len(self.tracker)} corners, fewer than "
                 f"vision.min_corners = {self.min_n}")
         self._i2 = self._measured(self.tracker.ids, self.tracker.pts)
+        return self._read(t0, t1, t2)
+
+    def _read(self, t0: float, t1: float, t2: float) -> Reading:
+        """The reading of the current image's corners ``_i2`` (t0-t2: when it was taken and
+        tracked)."""
         p2, p3 = self._i2.matched(self._i3)  # for the I2-I3 pair and the arrival check
         p23 = self._pair("23", p2, p3)
         p12 = self._pair("12", *self._i1.matched(self._i2))

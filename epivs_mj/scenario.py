@@ -205,6 +205,54 @@ class FaultsSpec:
                               length=4, ge=0.0, le=1.0)
     occlusion_window_s: tuple = _f((0.0, 0.0), "time window [t0, t1] of the occlusion (s)", length=2,
                                    ge=0.0, le=MAX_DURATION_S)
+    hidden_key: int = _f(-1, "route runs: the key (index) whose view is hidden, as by a box in front "
+                         "of the camera (the key image is blanked, so it shares no corner with the "
+                         "current view; -1 = none)", ge=-1)
+
+
+@dataclass(frozen=True)
+class RouteSpec:
+    """``[route]``: repeat a taught route of key images (visual-memory navigation, ``epivs_mj.route``).
+
+    Empty (no waypoints, no keys_dir): an ordinary run to the target at the origin."""
+
+    waypoints: tuple = _f((), "the taught path: [[x, z], ...] (m, the scene frame); the run teaches "
+                          "it first (``epivs-mj teach``), then repeats it", pairs=True,
+                          ge=-MAX_START_M, le=MAX_START_M)
+    keys_dir: str = _f("", "a folder written by ``epivs-mj teach`` (keys.json and the key images) to "
+                       "repeat instead of teaching; relative paths are from the working folder")
+    key_spacing_m: float = _f(1.0, "teach: a key image every this much path (m); also the law's "
+                              "belief of the distance to the next key (d23_m, d12_m of a segment)",
+                              ge=0.1, le=100.0)
+    key_turn_deg: float = _f(30.0, "teach: and a key wherever the heading has turned this much since "
+                             "the last key (deg)", gt=0.0, le=180.0)
+    teach_speed_mps: float = _f(0.3, "teach: the speed the robot drives the path at (m/s)", gt=0.0,
+                                le=1.2)
+    segment_T_s: float = _f(4.0, "duration T of step 1 (eq. 18) on the way to every key but the "
+                            "last (s; the last key uses controller.T_s)", ge=0.1)
+    axis_deg: float = _f(3.0, "a segment starts straight in the approach when the robot already "
+                         "lies within this of the key's optical axis, |atan(e32 / alpha)| (deg)",
+                         ge=0.0, le=45.0)
+    approach_mps: float = _f(0.3, "approach (after step 1): the speed along the key's axis (m/s), "
+                             "slowing within approach_scale of the key", gt=0.0, le=1.2)
+    approach_scale: float = _f(0.05, "approach: v = approach_mps times -scale23 / this, clipped to "
+                               "[-1, 1] (scale23: the I2-key image scale error, "
+                               "measures.scale_error)", gt=0.0, le=1.0)
+    switch_scale: float = _f(0.03, "the robot moves on to the next key once step 1 is done and "
+                             "the image scale error to this key (scale23, negative behind it) is "
+                             "above -this: about this fraction of the scene's depth before the key",
+                             gt=0.0, le=1.0)
+    stop_scale: float = _f(0.001, "last key reached along its axis (a segment that starts on the "
+                           "key's axis, where e12 cannot give the depth): |scale23| below this for "
+                           "controller.stop_periods periods", gt=0.0, le=1.0)
+    start_offset_m: tuple = _f((0.0, 0.0), "the repeat starts at the taught start plus [dx, dz] (m, "
+                               "the scene frame)", length=2, ge=-MAX_START_M, le=MAX_START_M)
+    start_offset_deg: float = _f(0.0, "and with its heading turned by this (deg)", ge=-180.0,
+                                 le=180.0)
+
+    @property
+    def active(self) -> bool:
+        return bool(self.waypoints) or bool(self.keys_dir)
 
 
 @dataclass(frozen=True)
@@ -252,6 +300,7 @@ class Scenario:
     faults: FaultsSpec = field(default_factory=FaultsSpec)
     goal: GoalSpec = field(default_factory=GoalSpec)
     limits: LimitsSpec = field(default_factory=LimitsSpec)
+    route: RouteSpec = field(default_factory=RouteSpec)
 
 
 # --- loading ------------------------------------------------------------------------------------
@@ -297,6 +346,10 @@ def apply_override(data: dict, item: str, where: str = "--set") -> None:
 
 def from_dict(data: dict, where: str = "scenario") -> Scenario:
     """Validate a parsed TOML tree into a ``Scenario``."""
+    if isinstance(data, dict) and "start" in data and isinstance(data.get("route"), dict) and (
+            data["route"].get("waypoints") or data["route"].get("keys_dir")):
+        raise ScenarioError(f"{where}: start: a route run starts at the route's start; move it with "
+                            "route.start_offset_m and route.start_offset_deg")
     return _build(Scenario, data, where, "")
 
 
@@ -366,6 +419,18 @@ def _check(value: Any, default: Any, meta: dict, where: str, key: str) -> Any:
             hint = f" (did you mean '{near[0]}'?)" if near else ""
             fail(f"must be one of {', '.join(repr(c) for c in choices)}, got {value!r}{hint}")
         return value
+    elif isinstance(default, tuple) and meta.get("pairs"):
+        if not isinstance(value, list) or not all(
+                isinstance(p, list) and len(p) == 2 and all(
+                    isinstance(v, (int, float)) and not isinstance(v, bool) and math.isfinite(v)
+                    for v in p) for p in value):
+            fail(f"must be a list of [x, z] pairs of finite numbers, got {value!r}")
+        for p in value:
+            for v in p:
+                problem = _out_of_bounds(v, meta)
+                if problem:
+                    fail(f"every coordinate {problem}, got {value!r}")
+        return tuple((float(p[0]), float(p[1])) for p in value)
     elif isinstance(default, tuple):
         n = meta.get("length")
         if not isinstance(value, list) or (n is not None and len(value) != n):
@@ -418,12 +483,16 @@ def bounds_text(meta: dict) -> str:
 def check_runnable(scn: Scenario, where: str = "scenario") -> None:
     """Cross-key checks that a single key cannot express (one-line ``ScenarioError``)."""
     s = scn.start
-    if math.hypot(s.x, s.z) < 1e-9:
+    if scn.faults.hidden_key >= 0 and not scn.route.active:
+        raise ScenarioError(f"{where}: faults.hidden_key: only a route run has keys ([route])")
+    if scn.route.active:
+        _check_route(scn, where)
+    elif math.hypot(s.x, s.z) < 1e-9:
         raise ScenarioError(f"{where}: start: the start is at the target; nothing to do")
-    if math.hypot(s.x, s.z) > scn.limits.max_distance_m:
+    elif math.hypot(s.x, s.z) > scn.limits.max_distance_m:
         raise ScenarioError(f"{where}: start: {math.hypot(s.x, s.z):g} m from the target, beyond "
                             f"limits.max_distance_m = {scn.limits.max_distance_m:g}")
-    if s.x == 0.0:
+    if s.x == 0.0 and not scn.route.active:
         raise ScenarioError(
             f"{where}: start.x: a start on the target's optical axis (x = 0) leaves depth "
             "unobservable from the epipoles (e12 = e13 all the way); move it off the axis")
@@ -445,6 +514,29 @@ def check_runnable(scn: Scenario, where: str = "scenario") -> None:
                 f"{where}: {key}: {span:g} s is not a whole number of sim.timestep_s ({dt:g} s)")
 
 
+def _check_route(scn: Scenario, where: str) -> None:
+    """A route run: a path to teach or keys to repeat (not both), and the paper's law."""
+    r = scn.route
+    if r.waypoints and r.keys_dir:
+        raise ScenarioError(f"{where}: route: give route.waypoints (teach, then repeat) or "
+                            "route.keys_dir (repeat taught keys), not both")
+    if r.waypoints:
+        if len(r.waypoints) < 2:
+            raise ScenarioError(f"{where}: route.waypoints: a path needs at least 2 points")
+        legs = [math.dist(a, b) for a, b in zip(r.waypoints, r.waypoints[1:], strict=False)]
+        if min(legs) < 1e-6:
+            raise ScenarioError(f"{where}: route.waypoints: two consecutive points coincide")
+        if sum(legs) < r.key_spacing_m:
+            raise ScenarioError(f"{where}: route.waypoints: the path ({sum(legs):.2f} m) is shorter "
+                                f"than route.key_spacing_m = {r.key_spacing_m:g}")
+    if scn.faults.hidden_key >= 0 and scn.sensing != "rendered":
+        raise ScenarioError(f"{where}: faults.hidden_key: hiding a key's view needs sensing = "
+                            "'rendered' (the ideal sensings take no key image)")
+    if scn.controller.law != "becerra2011":
+        raise ScenarioError(f"{where}: route: a route runs the paper's law (controller.law = "
+                            f"'becerra2011'), not {scn.controller.law!r}")
+
+
 # --- writing ------------------------------------------------------------------------------------
 
 
@@ -458,7 +550,10 @@ def to_dict(scn: Scenario) -> dict:
             return {k: conv(x) for k, x in v.items()}
         return v
 
-    return conv(dataclasses.asdict(scn))
+    tree = conv(dataclasses.asdict(scn))
+    if scn.route.active:  # a route starts at the route's start: [start] does not apply
+        del tree["start"]
+    return tree
 
 
 def dumps(scn: Scenario) -> str:

@@ -118,6 +118,12 @@ class Sensing(Protocol):
     def store_aligned(self) -> None:
         """Keep the last current image as I2ar (end of step 1, eq. 22)."""
 
+    def retarget(self, key) -> tuple[float, float, Reading]:
+        """Route runs (``epivs_mj.route``): the next segment. The last current image becomes I1
+        and ``key`` (a ``route.Key``) the target I3; returns the new (e13, e31) and the last
+        image's reading against the new target. ``SensingFailure("lost_key")`` when the key cannot
+        be matched."""
+
     def target_match_px(self) -> float:
         """RMS distance (px) between the current image's points and the same points in the target
         image I3, NaN where it cannot be known (the arrival check of ``controller.stop_image_px``)."""
@@ -136,6 +142,7 @@ class ExactSensing:
         self.rng = rng or np.random.default_rng(0)
         self.occlusion = None  # no image: an occlusion has no effect on exact epipoles
         self.needs = EPIPOLES_ONLY
+        self.target = TARGET  # C3; a route key's pose on a route (``retarget``)
         self._c1 = self._c2 = self._ar = None
 
     def _e(self, a: Pose, b: Pose) -> float:
@@ -146,16 +153,21 @@ class ExactSensing:
 
     def start(self, c1: Pose) -> tuple[float, float]:
         self._c1, self._ar = c1, None
-        return self._e(c1, TARGET), self._e(TARGET, c1)
+        return self._e(c1, self.target), self._e(self.target, c1)
+
+    def retarget(self, key) -> tuple[float, float, Reading]:
+        self.target = key.pose
+        e13, e31 = self.start(self._c2)
+        return e13, e31, self.measure(self._c2)
 
     def measure(self, c2: Pose) -> Reading:
         self._c2 = c2
-        c1, ar = self._c1, self._ar
+        c1, ar, tgt = self._c1, self._ar, self.target
         moved = math.hypot(c2.x - c1.x, c2.z - c1.z) > 1e-9
-        at_target = math.hypot(c2.x, c2.z) <= 1e-9
+        at_target = math.hypot(c2.x - tgt.x, c2.z - tgt.z) <= 1e-9
         r = Reading(
-            e23=NAN if at_target else self._e(c2, TARGET),
-            e32=NAN if at_target else self._e(TARGET, c2),
+            e23=NAN if at_target else self._e(c2, tgt),
+            e32=NAN if at_target else self._e(tgt, c2),
             e12=self._e(c1, c2) if moved else NAN,
             e21=self._e(c2, c1) if moved else NAN,
             no_parallax23=at_target,
@@ -165,17 +177,21 @@ class ExactSensing:
         if self.needs.pose:
             r = r.with_pose(c2)  # exact: the true pose
         if self.needs.scale:
-            r = r._replace(scale23=self._scale(c2))
+            scale, match = self._scale(c2)
+            r = r._replace(scale23=scale, match23_px=match)
         return r
 
-    def _scale(self, c2: Pose) -> float:
-        """``measures.scale_error`` of the noiseless pinhole images of the scene's points."""
+    def _scale(self, c2: Pose) -> tuple[float, float]:
+        """``measures.scale_error`` and the RMS distance of the noiseless pinhole images of the
+        scene's points at ``c2`` and at the target."""
         if self.scene_points is None:
-            return NAN
+            return NAN, NAN
         ua, va = self.camera.project(c2, self.scene_points)
-        ub, vb = self.camera.project(TARGET, self.scene_points)
+        ub, vb = self.camera.project(self.target, self.scene_points)
         both = va & vb
-        return scale_error(ua[both], ub[both])
+        if not both.any():
+            return NAN, NAN
+        return scale_error(ua[both], ub[both]), rms_distance(ua[both], ub[both])
 
     def store_aligned(self) -> None:
         self._ar = self._c2
@@ -187,7 +203,7 @@ class ExactSensing:
         if self.scene_points is None or self._c2 is None:
             return NAN
         ua, va = self.camera.project(self._c2, self.scene_points)
-        ub, vb = self.camera.project(TARGET, self.scene_points)
+        ub, vb = self.camera.project(self.target, self.scene_points)
         both = va & vb
         return rms_distance(ua[both], ub[both]) if both.any() else NAN
 
@@ -213,7 +229,9 @@ class PointsSensing:
         self.min_points = max(8, min_points)
         self.occlusion = None  # a faults.Occlusion, set by the loop
         self.needs = EPIPOLES_ONLY
+        self.target = TARGET  # C3; a route key's pose on a route (``retarget``)
         self._i1 = self._i3 = self._i2 = self._ar = None
+        self._c2: Pose | None = None
         self._match = NAN
 
     def image(self, pose: Pose) -> tuple[np.ndarray, np.ndarray]:
@@ -238,7 +256,7 @@ class PointsSensing:
         return pair_epipoles(pa, pb, self.method)
 
     def start(self, c1: Pose) -> tuple[float, float]:
-        self._i3 = self.image(TARGET)
+        self._i3 = self.image(self.target)
         self._i1 = self.image(c1)
         self._ar = None
         if self._i3[1].sum() < self.min_points:
@@ -250,9 +268,24 @@ class PointsSensing:
             raise SensingFailure("degenerate_geometry", f"I1-I3: {p13.reason}")
         return p13.e_ab, p13.e_ba
 
+    def retarget(self, key) -> tuple[float, float, Reading]:
+        self.target = key.pose
+        self._i3 = self.image(key.pose)
+        self._i1, self._ar = self._i2, None
+        p13 = self._pair(*self._matched(self._i1, self._i3))
+        if not p13.valid:
+            raise SensingFailure("lost_key", f"key {key.index}: I1-I3 ({p13.n} correspondences): "
+                                 f"{p13.reason}")
+        return p13.e_ab, p13.e_ba, self._read(time.perf_counter())
+
     def measure(self, c2: Pose) -> Reading:
         t0 = time.perf_counter()
         self._i2 = self.image(c2)
+        self._c2 = c2
+        return self._read(t0)
+
+    def _read(self, t0: float) -> Reading:
+        """The reading of the current image ``_i2`` (``t0``: when it was taken)."""
         t1 = time.perf_counter()
         p2, p3 = self._matched(self._i2, self._i3)  # for the I2-I3 pair and the arrival check
         p23 = self._pair(p2, p3)

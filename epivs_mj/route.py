@@ -1,0 +1,399 @@
+"""Visual-memory navigation: teach a route of key images, then repeat it with the three-view law.
+
+The paper's application (sec. 1, ref. [17]): a robot follows a sequence of target images. A route
+is a start pose and keys 0..n-1, each an image taken while the robot drove the taught path, and
+its true pose (kept for evaluation and for the ideal sensings only; the rendered loop uses the
+images alone).
+
+Teach (``teach``): the robot drives the waypoints with a pure-pursuit follower on the scenario's
+plant and stores a key every ``route.key_spacing_m`` of path and wherever its heading has turned
+``route.key_turn_deg`` since the last key; the last key is taken at rest at the path's end.
+
+Repeat (``RouteLaw``), key by key: segment k uses I1 = the image where the segment began and
+I3 = key k, with the law's settings of ``[controller]`` and the belief d23_m = d12_m =
+``route.key_spacing_m``.
+
+* Every key but the last: step 1 of the law (eqs. 12-18, T = ``route.segment_T_s``) puts the robot
+  on the key's optical axis facing it, or nothing when it already lies within ``route.axis_deg`` of
+  that axis; then the *approach*: v = ``approach_mps`` sat(-scale23 / ``approach_scale``) along the
+  axis (scale23 the I2-key image scale error, ``measures.scale_error``: negative behind the key),
+  w = -k_w sat(e23) of the bounded law (16). The key is *reached*, and the robot moves on to the
+  next without stopping, once the approach runs and the image scale error to the key is above
+  -``route.switch_scale`` (about that fraction of the scene's depth before the key, or past it).
+* The last key: the whole law (steps 1 and 2, eqs. 12-22, and its stop) when the segment's I1 is
+  off the key's axis. A segment that starts on the axis (|e31| < ``controller.aligned_tol_px``, the
+  usual end of a straight, where e12 = e13 all the way and (19)-(21) cannot see the depth) takes
+  step 1, then the approach with w from e23 and, within ``switch_scale`` of the key, from the
+  aligned image I2ar (eq. 22), and stops once |scale23| < ``route.stop_scale`` for
+  ``controller.stop_periods`` periods.
+
+A key whose image cannot be matched with the current view ends the run with
+``stop_reason = "lost_key"`` and the key's index in the message.
+"""
+
+from __future__ import annotations
+
+import json
+import math
+from dataclasses import replace
+from pathlib import Path
+from typing import NamedTuple
+
+import numpy as np
+
+from .controller import Command, EpipolarSMC, Gains, sat_sign
+from .geometry import Pose
+from .laws.becerra2011 import measured
+from .measures import Needs
+from .sensing import Reading
+
+#: Pure pursuit of the teach: look-ahead distance (m) and the tolerance of the path's end (m).
+LOOKAHEAD_M = 0.4
+END_TOL_M = 0.02
+
+
+class Key(NamedTuple):
+    """One key of a route: its index, true pose (scene frame) and image (RGB, or None)."""
+
+    index: int
+    pose: Pose
+    image: np.ndarray | None = None
+    file: str = ""
+
+
+class Route(NamedTuple):
+    """A taught route: the start pose, the keys, and the taught path (N, 3) x, z, phi."""
+
+    start: Pose
+    keys: tuple[Key, ...]
+    path: np.ndarray
+
+
+# --- geometry of paths ----------------------------------------------------------------------
+
+
+def heading_along(a: tuple[float, float], b: tuple[float, float]) -> float:
+    """Heading phi of a robot driving from a to b: (-sin phi, cos phi) along b - a (eq. 2)."""
+    return math.atan2(-(b[0] - a[0]), b[1] - a[1])
+
+
+def _wrap(a: float) -> float:
+    return (a + math.pi) % (2.0 * math.pi) - math.pi
+
+
+def distance_to_path(points: np.ndarray, path: np.ndarray) -> np.ndarray:
+    """Distance (m) of each point (N, 2) to the polyline ``path`` (M, 2)."""
+    p = np.asarray(points, dtype=float).reshape(-1, 2)
+    q = np.asarray(path, dtype=float).reshape(-1, 2)
+    if len(q) == 1:
+        return np.linalg.norm(p - q[0], axis=1)
+    a, b = q[:-1], q[1:]
+    ab = b - a
+    len2 = np.maximum(np.einsum("ij,ij->i", ab, ab), 1e-18)
+    t = np.clip(np.einsum("nij,ij->ni", p[:, None, :] - a[None], ab) / len2, 0.0, 1.0)
+    nearest = a[None] + t[..., None] * ab[None]
+    return np.min(np.linalg.norm(p[:, None, :] - nearest, axis=2), axis=1)
+
+
+class Pursuit:
+    """Pure pursuit of a polyline (the teach's driver): curvature to a point ``LOOKAHEAD_M`` ahead
+    along the path of the robot's projection on it."""
+
+    def __init__(self, waypoints, speed: float):
+        self.q = np.asarray(waypoints, dtype=float)
+        seg = np.linalg.norm(np.diff(self.q, axis=0), axis=1)
+        self.s = np.concatenate(([0.0], np.cumsum(seg)))  # arc length at each waypoint
+        self.speed = speed
+        self.progress = 0.0
+
+    def _at(self, s: float) -> np.ndarray:
+        s = min(max(s, 0.0), self.s[-1])
+        i = min(int(np.searchsorted(self.s, s, side="right")) - 1, len(self.q) - 2)
+        f = (s - self.s[i]) / max(self.s[i + 1] - self.s[i], 1e-12)
+        return self.q[i] + f * (self.q[i + 1] - self.q[i])
+
+    def _project(self, p: np.ndarray) -> float:
+        """Arc length of the point of the path nearest ``p``, not behind the progress so far and
+        within a few look-aheads of it (the path may cross itself)."""
+        best, best_d = self.progress, math.inf
+        for i in range(len(self.q) - 1):
+            a, b = self.q[i], self.q[i + 1]
+            ab = b - a
+            t = float(np.clip(np.dot(p - a, ab) / max(np.dot(ab, ab), 1e-18), 0.0, 1.0))
+            s = self.s[i] + t * (self.s[i + 1] - self.s[i])
+            d = float(np.linalg.norm(a + t * ab - p))
+            if self.progress - 1e-9 <= s <= self.progress + 3.0 * LOOKAHEAD_M and d < best_d:
+                best, best_d = s, d
+        return best
+
+    def __call__(self, pose: Pose) -> tuple[float, float, bool]:
+        """(v, w, done) for the robot at ``pose``."""
+        p = np.array([pose.x, pose.z])
+        self.progress = max(self.progress, self._project(p))
+        to_end = float(np.linalg.norm(self.q[-1] - p))
+        if self.s[-1] - self.progress < LOOKAHEAD_M and to_end < END_TOL_M:
+            return 0.0, 0.0, True
+        goal = self._at(self.progress + LOOKAHEAD_M)
+        if self.s[-1] - self.progress < LOOKAHEAD_M:
+            goal = self.q[-1]
+        d = goal - p
+        c, s = math.cos(pose.phi), math.sin(pose.phi)
+        lat, fwd = c * d[0] + s * d[1], -s * d[0] + c * d[1]  # in the robot's frame (x right, z fwd)
+        dist2 = max(lat * lat + fwd * fwd, 1e-9)
+        v = min(self.speed, 0.05 + 0.8 * (self.s[-1] - self.progress + to_end))
+        if fwd < 0.0:  # the goal is behind: turn toward it on the spot
+            return 0.0, math.copysign(1.0, -lat), False
+        return v, -2.0 * lat / dist2 * v, False
+
+
+# --- teach ----------------------------------------------------------------------------------
+
+
+def teach(scn, images: bool, out: Path | None = None) -> Route:
+    """Drive ``scn.route.waypoints`` on the scenario's plant and take the keys (the module's rule);
+    with ``images`` (mujoco plant), each key's onboard image too. With ``out``, write the route
+    there (``write``). The robot starts on the first waypoint facing the second."""
+    from .loop import make_plant
+
+    r = scn.route
+    wps = r.waypoints
+    plant = make_plant(scn)
+    try:
+        dt = plant.timestep
+        period = max(1, round(1.0 / (scn.camera.rate_hz * dt)))
+        start = Pose(wps[0][0], wps[0][1], heading_along(wps[0], wps[1]))
+        plant.reset(start)
+        drive = Pursuit(wps, r.teach_speed_mps)
+        path = [start]
+        keys: list[Key] = []
+        last, since = start, 0.0
+        budget = round((drive.s[-1] / r.teach_speed_mps * 3.0 + 60.0) / (period * dt))
+        turn = math.radians(r.key_turn_deg)
+
+        def take(pose: Pose) -> None:
+            img = plant.render("onboard") if images else None
+            keys.append(Key(len(keys), pose, img))
+
+        for _ in range(budget):
+            v, w, done = drive(plant.pose())
+            plant.set_command(v, w)
+            plant.step(period)
+            pose = plant.pose()
+            since += math.hypot(pose.x - path[-1].x, pose.z - path[-1].z)
+            path.append(pose)
+            if done:
+                break
+            if since >= r.key_spacing_m or abs(_wrap(pose.phi - last.phi)) >= turn:
+                take(pose)
+                last, since = pose, 0.0
+        else:
+            raise RuntimeError(f"teach: the robot did not reach the path's end in {budget} periods")
+        plant.set_command(0.0, 0.0)
+        plant.step(round(1.0 / dt))  # come to rest
+        end = plant.pose()
+        path.append(end)
+        if keys and math.hypot(end.x - keys[-1].pose.x, end.z - keys[-1].pose.z) < 0.3 * r.key_spacing_m:
+            keys.pop()  # the end replaces a key just before it
+        take(end)
+    finally:
+        plant.close()
+    route = Route(start, tuple(keys), np.array([tuple(p) for p in path]))
+    if out is not None:
+        write(route, Path(out), scn)
+    return route
+
+
+def _pose_dict(p: Pose) -> dict:
+    return {"x_m": p.x, "z_m": p.z, "phi_deg": math.degrees(p.phi)}
+
+
+def _pose_of(d: dict) -> Pose:
+    return Pose(float(d["x_m"]), float(d["z_m"]), math.radians(float(d["phi_deg"])))
+
+
+def write(route: Route, folder: Path, scn=None) -> Path:
+    """``folder/keys.json`` (start, one entry per key: index, image file, true pose as x_m, z_m,
+    phi_deg, kept for evaluation only; the taught path) and ``folder/key_NNN.png``."""
+    import cv2
+
+    from . import record
+
+    folder.mkdir(parents=True, exist_ok=True)
+    entries = []
+    for k in route.keys:
+        name = ""
+        if k.image is not None:
+            name = f"key_{k.index:03d}.png"
+            if not cv2.imwrite(str(folder / name), cv2.cvtColor(k.image, cv2.COLOR_RGB2BGR)):
+                raise OSError(f"cannot write {folder / name}")
+        entries.append({"index": k.index, "image": name, **_pose_dict(k.pose)})
+    doc = {"start": _pose_dict(route.start), "keys": entries,
+           "path": [[float(p[0]), float(p[1])] for p in route.path]}
+    if scn is not None:
+        doc["scene"] = scn.scene
+        doc["key_spacing_m"] = scn.route.key_spacing_m
+        doc["key_turn_deg"] = scn.route.key_turn_deg
+        doc["camera"] = {"width": scn.camera.width, "height": scn.camera.height,
+                         "focal_mm": scn.camera.focal_mm, "pixel_um": scn.camera.pixel_um}
+    record.write_json(folder / "keys.json", doc)
+    return folder / "keys.json"
+
+
+class RouteError(ValueError):
+    """A keys folder that cannot be used (one line for the user)."""
+
+
+def load(folder: str | Path, images: bool) -> Route:
+    """The route of ``folder/keys.json`` (with the key images when ``images``)."""
+    import cv2
+
+    folder = Path(folder)
+    try:
+        doc = json.loads((folder / "keys.json").read_text())
+        keys = []
+        for i, e in enumerate(doc["keys"]):
+            img = None
+            if images:
+                if not e.get("image"):
+                    raise RouteError(f"{folder}/keys.json: key {i} has no image (taught without "
+                                     "rendering); teach it again with sensing = 'rendered'")
+                bgr = cv2.imread(str(folder / e["image"]), cv2.IMREAD_COLOR)
+                if bgr is None:
+                    raise RouteError(f"{folder / e['image']}: missing or not an image")
+                img = cv2.cvtColor(bgr, cv2.COLOR_BGR2RGB)
+            keys.append(Key(int(e.get("index", i)), _pose_of(e), img, e.get("image", "")))
+        path = np.array([[p[0], p[1], 0.0] for p in doc.get("path", [])]).reshape(-1, 3)
+        start = _pose_of(doc["start"])
+    except FileNotFoundError:
+        raise RouteError(f"{folder}: no keys.json (write one with `epivs-mj teach`)") from None
+    except (KeyError, TypeError, ValueError, json.JSONDecodeError) as exc:
+        if isinstance(exc, RouteError):
+            raise
+        raise RouteError(f"{folder}/keys.json: malformed ({type(exc).__name__}: {exc})") from None
+    if not keys:
+        raise RouteError(f"{folder}/keys.json: no keys")
+    return Route(start, tuple(keys), path)
+
+
+def blanked(key: Key) -> Key:
+    """``key`` with its view hidden (``faults.hidden_key``): a uniform grey image, and a pose
+    that the ideal sensings see nothing from (marked by ``image`` = the grey image)."""
+    img = np.full_like(key.image, 128) if key.image is not None else None
+    return key._replace(image=img, file="hidden")
+
+
+def for_scenario(scn, out: Path | None = None) -> Route:
+    """The route a scenario repeats: taught now (``route.waypoints``) or read
+    (``route.keys_dir``), with ``faults.hidden_key`` hidden and the start moved by
+    ``route.start_offset_m``, ``route.start_offset_deg``. With ``out``, the keys' poses and the
+    taught path are written there (keys.json, without images: the run's record of its route)."""
+    images = scn.sensing == "rendered"
+    r = scn.route
+    route = teach(scn, images) if r.waypoints else load(r.keys_dir, images)
+    keys = list(route.keys)
+    h = scn.faults.hidden_key
+    if h >= len(keys):
+        raise RouteError(f"faults.hidden_key = {h}: the route has only {len(keys)} keys")
+    if h >= 0:
+        keys[h] = blanked(keys[h])
+    s = route.start
+    start = Pose(s.x + r.start_offset_m[0], s.z + r.start_offset_m[1],
+                 s.phi + math.radians(r.start_offset_deg))
+    route = Route(start, tuple(keys), route.path)
+    if out is not None:
+        write(Route(route.start, tuple(k._replace(image=None) for k in keys), route.path), out, scn)
+    return route
+
+
+def aim(sensing, key: Key) -> None:
+    """Make ``key`` the target of a sensing before its ``start``: its pose for the ideal ones, its
+    image for the rendered one."""
+    sensing.target = key.pose
+    if hasattr(sensing, "target_image"):
+        sensing.target_image = key.image
+
+
+def path_length(path: np.ndarray) -> float:
+    """Length (m) of a path (N, >= 2) of x, z rows."""
+    p = np.asarray(path, dtype=float)[:, :2]
+    return float(np.sum(np.linalg.norm(np.diff(p, axis=0), axis=1))) if len(p) > 1 else 0.0
+
+
+# --- repeat ---------------------------------------------------------------------------------
+
+
+class RouteLaw:
+    """The paper's law key by key (the module's rule); ``begin`` each segment, then one call per
+    period. ``reached`` turns true in the period that key is reached (not for the last key, whose
+    arrival is the command's ``stop``)."""
+
+    needs = Needs(scale=True)
+    retreats = False
+
+    def __init__(self, gains: Gains, spec):
+        self.spec = spec
+        base = replace(gains, d23_m=spec.key_spacing_m, d12_m=spec.key_spacing_m)
+        self.last_gains = base
+        self.seg_gains = replace(base, T_s=spec.segment_T_s)
+        self.smc = EpipolarSMC(self.seg_gains)
+        self.phase = "step1"
+        self.last = False
+        self.reached = False
+        self._t0 = 0.0
+        self._near = False
+        self._still = 0
+
+    def begin(self, t: float, e13: float, e31: float, first: Reading, last: bool) -> None:
+        """Start a segment at time ``t`` toward a key (``last``: the route's last key)."""
+        g = self.last_gains if last else self.seg_gains
+        self.smc = EpipolarSMC(g)
+        self.last, self.reached, self._t0 = last, False, t
+        self._near, self._still = False, 0
+        aligned = abs(e31) < g.aligned_tol_px
+        self.smc.reset(e13, e31, first.e23, first.e32, check=False)
+        on_axis = abs(math.degrees(math.atan(first.e32 / g.alpha_e))) <= self.spec.axis_deg
+        if last and not aligned:
+            self.phase = "law"
+        else:
+            self.phase = "approach" if on_axis else "step1"
+
+    def reset(self, e13: float, e31: float, first: Reading) -> None:
+        """``laws.Law.reset``: a one-key route from time 0."""
+        self.begin(0.0, e13, e31, first, last=True)
+
+    def __call__(self, t: float, r: Reading) -> Command:
+        tr = t - self._t0
+        if self.phase == "law":
+            return self.smc(tr, measured(r))
+        if self.phase == "step1":
+            if not (math.isfinite(r.e23) and math.isfinite(r.e32)):
+                return self.smc.hold()
+            cmd = self.smc(tr, measured(r))
+            if self.smc.step == 1:
+                return cmd
+            self.phase = "approach"  # step 1 done (T, or I2-I3 without parallax)
+        return self._approach(r)
+
+    def _approach(self, r: Reading) -> Command:
+        """Along the key's axis toward it (the module's rule)."""
+        g, sp = self.smc.g, self.spec
+        scale = r.scale23
+        if not math.isfinite(scale):
+            return self.smc.hold()
+        store = False
+        if not self.last and scale >= -sp.switch_scale:
+            self.reached = True
+        if self.last:
+            self._still = self._still + 1 if abs(scale) < sp.stop_scale else 0
+            if self._still >= g.stop_periods:
+                return Command(0.0, 0.0, 0.0, 0.0, 2, "stop", 0.0, 0.0, stop=True)
+            if not self._near and scale >= -sp.switch_scale:
+                self._near = store = True  # from here the heading of I2ar, eq. (22)
+        v = sp.approach_mps * max(-1.0, min(1.0, -scale / sp.approach_scale))
+        e_rot = r.e22ar if self._near else r.e23
+        w = -g.k_w * sat_sign(e_rot, g.boundary_px) if math.isfinite(e_rot) else 0.0
+        v_s = max(-g.v_max, min(g.v_max, v))
+        w_s = max(-g.w_max, min(g.w_max, w))
+        cmd = Command(v_s, w_s, v, w, 2, "approach", 0.0, 0.0, store_aligned=store)
+        self.smc._last = cmd  # a hold repeats (and decays) the approach's command
+        return cmd
