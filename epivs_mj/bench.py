@@ -128,7 +128,7 @@ def bare_costs(repeats: int) -> dict[str, Any]:
 
     scn = _scn(RENDERED)
     period = round(1.0 / (scn.camera.rate_hz * scn.sim.timestep_s))
-    plant = MujocoPlant(scn.camera.camera, timestep=scn.sim.timestep_s)
+    plant = MujocoPlant(scn.camera.camera, timestep=scn.sim.timestep_s, scene=scn.scene)
     out: dict[str, Any] = {"period_steps": period}
     try:
         plant.reset(Pose(0.8, -2.5, 0.17))
@@ -283,7 +283,7 @@ def open_loop_stages(repeats: int, periods: int = 10) -> dict[str, Any]:
     scn = _scn(RENDERED)
     cam = scn.camera.camera
     period = round(1.0 / (scn.camera.rate_hz * scn.sim.timestep_s))
-    plant = MujocoPlant(cam, timestep=scn.sim.timestep_s)
+    plant = MujocoPlant(cam, timestep=scn.sim.timestep_s, scene=scn.scene)
     t: dict[str, list[float]] = {"physics": [], "render": [], "tracking": [], "estimation": []}
     try:
         plant.reset(Pose(0.8, -2.5, 0.17))

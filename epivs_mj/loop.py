@@ -48,7 +48,7 @@ def make_plant(scn: Scenario) -> Plant:
     from .plant_mujoco import MujocoPlant
 
     return MujocoPlant(scn.camera.camera, timestep=scn.sim.timestep_s,
-                       wheel_friction_scale=scn.faults.wheel_friction_scale)
+                       wheel_friction_scale=scn.faults.wheel_friction_scale, scene=scn.scene)
 
 
 def point_cloud(scn: Scenario) -> np.ndarray:
@@ -58,9 +58,9 @@ def point_cloud(scn: Scenario) -> np.ndarray:
         cloud = "patterns" if scn.plant == "mujoco" else "paper"
     if cloud == "paper":
         return paper_points()
-    from .patterns import pattern_corners
+    from .patterns import layout, pattern_corners
 
-    return pattern_corners()
+    return pattern_corners(layout(scn.scene))
 
 
 def make_sensing(scn: Scenario, plant: Plant, rng: np.random.Generator) -> Sensing:

@@ -43,6 +43,7 @@ Rows count downward from the top edge, columns rightward as seen from the front.
 from __future__ import annotations
 
 import math
+from dataclasses import dataclass
 from functools import cache
 from typing import NamedTuple
 
@@ -158,12 +159,120 @@ def _panel(name: str, side: float, inner_x: float, inner_z: float, yaw_deg: floa
                   -side * yaw_deg, cols, rows, square, bottom)
 
 
-#: The boards of the scene, paper frame.
-BOARDS: tuple[Board, ...] = _make_boards()
+@dataclass(frozen=True)
+class Layout:
+    """A world's pattern layout: its boards (paper frame) and the seed of its colour coding.
+
+    Frozen and hashable: every derived table (corners, ids, colour grids, codes, code table, grid
+    index) is computed once per layout by the module's cached functions, which all take a
+    ``layout`` argument (default ``LAB``). ``layout(name)`` maps a scenario's ``scene`` to one.
+    """
+
+    name: str
+    boards: tuple[Board, ...]
+    seed: int
+
+
+#: The lab of ``models/p3dx/scene.xml`` (the target at the origin; see the module docstring).
+LAB = Layout("lab", _make_boards(), _SEED)
+
+#: The boards of the lab, paper frame (``LAB.boards``).
+BOARDS: tuple[Board, ...] = LAB.boards
+
+
+# --- the route world (models/p3dx/scene_route.xml) ---------------------------------------------
+
+#: Half extents (x, z) of the route room's floor inside its walls (m): walls at x = +-ROOM[0] and
+#: z = +-ROOM[1], paper frame, centred on the origin (which is not a target pose here).
+ROUTE_ROOM = (3.2, 4.4)
+#: Half extents (x, z) of the intended loop, a rectangle (m): long straights along z at x = +-1.4,
+#: short ones along x at z = +-2.6 (16 m around); 1.8 m from every wall.
+ROUTE_PATH = (1.4, 2.6)
+#: Height of the room's walls (m).
+ROUTE_WALL_HEIGHT = 2.0
+#: The pattern plane of a wall band stands this far in front of its wall (its frame between, m).
+WALL_GAP = 0.025
+_ROUTE_SEED = 2013
+
+
+def _make_route_boards() -> tuple[Board, ...]:
+    """Wall bands (high) and low boards ahead of the loop's corners; see ``ROUTE``."""
+    wx, wz = ROUTE_ROOM
+    px, pz = ROUTE_PATH
+    sq, bottom, rows = 0.16, 0.44, 5  # wall bands: 0.44-1.24 m, wholly above the camera
+    boards = [
+        _board("wall_north", 0.0, wz - WALL_GAP, 0.0, 37, rows, sq, bottom),  # z = +wz, faces -z
+        _board("wall_south", 0.0, -wz + WALL_GAP, 180.0, 37, rows, sq, bottom),
+        _board("wall_east", wx - WALL_GAP, 0.0, -90.0, 52, rows, sq, bottom),  # x = +wx, faces -x
+        _board("wall_west", -wx + WALL_GAP, 0.0, 90.0, 52, rows, sq, bottom),
+    ]
+    lsq, lbottom, lcols, lrows, ahead, yaw = 0.08, 0.03, 20, 4, 1.1, 20.0
+    for sx, sz, tag in ((1, 1, "ne"), (-1, 1, "nw"), (-1, -1, "sw"), (1, -1, "se")):
+        # ahead of the corner (sx px, sz pz) for a robot arriving along the long straight (along z)
+        # and along the short one (along x); each yawed toward the room's inside
+        boards.append(_board(f"low_{tag}_z", sx * px, sz * (pz + ahead),
+                             (0.0 if sz > 0 else 180.0) - sz * sx * yaw, lcols, lrows, lsq, lbottom))
+        boards.append(_board(f"low_{tag}_x", sx * (px + ahead), sz * pz,
+                             -sx * 90.0 + sz * sx * yaw, lcols, lrows, lsq, lbottom))
+    return tuple(boards)
+
+
+#: The route room of ``models/p3dx/scene_route.xml``: a band of 0.16 m squares on each wall
+#: (pattern area 0.44-1.24 m above the floor, wholly above the camera) and eight low boards of
+#: 0.08 m squares (0.03-0.35 m, wholly below it) standing 1.1 m ahead of the loop's corners.
+ROUTE = Layout("route", _make_route_boards(), _ROUTE_SEED)
+
+LAYOUTS = {"lab": LAB, "route": ROUTE}
+
+
+def layout(name: str) -> Layout:
+    """The pattern layout of a scene: ``LAB`` for "lab", ``ROUTE`` for "route"."""
+    try:
+        return LAYOUTS[name]
+    except KeyError:
+        raise ValueError(f"unknown pattern layout {name!r} (one of {', '.join(LAYOUTS)})") from None
+
+
+def route_loop() -> list[tuple[float, float]]:
+    """Waypoints [(x, z), ...] (m, paper frame) of the route room's intended loop, closed (the last
+    equals the first): the ``ROUTE_PATH`` rectangle driven counter-clockwise seen from above (left
+    turns, heading increasing), starting mid-way along the long straight x = +1.4 m heading +z
+    (phi = 0). The robot turns on the spot at each corner (90 deg); 16 m around."""
+    px, pz = ROUTE_PATH
+    return [(px, 0.0), (px, pz), (-px, pz), (-px, -pz), (px, -pz), (px, 0.0)]
+
+
+def route_corridor() -> list[tuple[float, float]]:
+    """Waypoints of a "long corridor" route: the whole long straight x = +1.4 m from z = -2.6 to
+    +2.6 m (5.2 m, heading +z), then a left turn onto the short straight to x = -1.4 m."""
+    px, pz = ROUTE_PATH
+    return [(px, -pz), (px, pz), (-px, pz)]
+
+
+def path_poses(waypoints: list[tuple[float, float]], step: float = 0.25,
+               turn_step_deg: float = 10.0) -> list[Pose]:
+    """Poses along a polyline of ``waypoints`` [(x, z), ...]: every ``step`` (m) along each segment
+    with the heading of its tangent (phi = atan2(-dx, dz), eq. (2)), and at each inner waypoint the
+    turn on the spot from one tangent to the next, every ``turn_step_deg`` (deg)."""
+    out: list[Pose] = []
+    w = [np.asarray(p, dtype=float) for p in waypoints]
+    heads = [math.atan2(-(b - a)[0], (b - a)[1]) for a, b in zip(w[:-1], w[1:], strict=True)]
+    for i, (a, b) in enumerate(zip(w[:-1], w[1:], strict=True)):
+        if i > 0:  # the turn at a, from the previous heading to this one
+            turn = math.remainder(heads[i] - heads[i - 1], 2.0 * math.pi)
+            n = max(1, int(math.ceil(abs(math.degrees(turn)) / turn_step_deg)))
+            out.extend(Pose(float(a[0]), float(a[1]), heads[i - 1] + turn * k / n) for k in range(1, n))
+        length = float(np.linalg.norm(b - a))
+        n = max(1, int(math.ceil(length / step)))
+        last = i == len(heads) - 1
+        for k in range(n + (1 if last else 0)):
+            p = a + (b - a) * k / n
+            out.append(Pose(float(p[0]), float(p[1]), heads[i]))
+    return out
 
 
 class CornerIds(NamedTuple):
-    """Identity of each inner corner: index into ``BOARDS``, row (1..rows-1) and col (1..cols-1).
+    """Identity of each inner corner: index into the layout's boards, row (1..rows-1) and col (1..cols-1).
 
     A corner (row, col) is the common vertex of squares (row-1, col-1), (row-1, col), (row, col-1)
     and (row, col).
@@ -175,9 +284,9 @@ class CornerIds(NamedTuple):
 
 
 @cache
-def _corners() -> tuple[np.ndarray, CornerIds]:
+def _corners(layout: Layout) -> tuple[np.ndarray, CornerIds]:
     pts, bi, ri, ci = [], [], [], []
-    for k, b in enumerate(BOARDS):
+    for k, b in enumerate(layout.boards):
         for r in range(1, b.rows):
             for c in range(1, b.cols):
                 pts.append(b.point(r, c))
@@ -187,14 +296,14 @@ def _corners() -> tuple[np.ndarray, CornerIds]:
     return np.array(pts), CornerIds(np.array(bi), np.array(ri), np.array(ci))
 
 
-def pattern_corners() -> np.ndarray:
+def pattern_corners(layout: Layout = LAB) -> np.ndarray:
     """Inner corners of all boards (N, 3), paper frame (x, y down from camera height, z), m."""
-    return _corners()[0].copy()
+    return _corners(layout)[0].copy()
 
 
-def corner_ids() -> CornerIds:
-    """Identity (board, row, col) of each row of ``pattern_corners()``."""
-    return _corners()[1]
+def corner_ids(layout: Layout = LAB) -> CornerIds:
+    """Identity (board index into ``layout.boards``, row, col) of each row of ``pattern_corners()``."""
+    return _corners(layout)[1]
 
 
 def _window_codes(grid: np.ndarray) -> np.ndarray:
@@ -205,17 +314,19 @@ def _window_codes(grid: np.ndarray) -> np.ndarray:
 
 
 @cache
-def _colour_grids() -> tuple[np.ndarray, ...]:
-    """Palette index per square for each board, with globally unique corner codes.
+def _colour_grids(layout: Layout) -> tuple[np.ndarray, ...]:
+    """Palette index per square for each board, with corner codes unique over the layout.
 
-    Seeded random start, then min-conflicts repair: a square of a window whose code is shared
-    takes the colour (of its own palette) that minimises the number of shared codes.
+    Seeded random start (``layout.seed``), then min-conflicts repair: a square of a window whose
+    code is shared takes the colour (of its own palette) that minimises the number of shared codes.
+    At most 2 * 5 * 6 * 6 * 5 = 1800 codes exist (checkerboard parity); the repair slows down near
+    that capacity.
     """
-    rng = np.random.default_rng(_SEED)
+    rng = np.random.default_rng(layout.seed)
     nd, nl = len(DARK), len(LIGHT)
     n = len(PALETTE)
     grids = []
-    for b in BOARDS:
+    for b in layout.boards:
         rr, cc = np.mgrid[0 : b.rows, 0 : b.cols]
         dark = (rr + cc) % 2 == 0
         grids.append(np.where(dark, rng.integers(0, nd, dark.shape),
@@ -272,42 +383,61 @@ def _colour_grids() -> tuple[np.ndarray, ...]:
     raise RuntimeError("no unique corner coding found")  # pragma: no cover
 
 
-def square_colours(board: int) -> np.ndarray:
-    """Palette index (rows, cols) of every square of ``BOARDS[board]``; row 0 is the top row."""
-    return _colour_grids()[board].copy()
+def square_colours(board: int, layout: Layout = LAB) -> np.ndarray:
+    """Palette index (rows, cols) of every square of ``layout.boards[board]``; row 0 is the top row."""
+    return _colour_grids(layout)[board].copy()
 
 
-def corner_codes() -> np.ndarray:
+def corner_codes(layout: Layout = LAB) -> np.ndarray:
     """(N, 4) palette indices (top-left, top-right, bottom-left, bottom-right) of each corner."""
-    ids = corner_ids()
+    return _corner_codes(layout).copy()
+
+
+@cache
+def _corner_codes(layout: Layout) -> np.ndarray:
+    ids = corner_ids(layout)
     out = np.empty((len(ids.board), 4), dtype=int)
-    for k in range(len(BOARDS)):
-        g = _colour_grids()[k]
+    for k in range(len(layout.boards)):
+        g = _colour_grids(layout)[k]
         m = ids.board == k
         r, c = ids.row[m], ids.col[m]
         out[m] = np.column_stack((g[r - 1, c - 1], g[r - 1, c], g[r, c - 1], g[r, c]))
+    out.setflags(write=False)
     return out
 
 
 @cache
-def _code_index() -> dict[tuple[int, int, int, int], int]:
-    return {tuple(int(v) for v in code): i for i, code in enumerate(corner_codes())}
+def _code_index(layout: Layout) -> dict[tuple[int, int, int, int], int]:
+    return {tuple(int(v) for v in code): i for i, code in enumerate(_corner_codes(layout))}
 
 
 @cache
-def code_table() -> np.ndarray:
+def code_table(layout: Layout = LAB) -> np.ndarray:
     """(P^4,) int: corner id of every code (TL, TR, BL, BR palette indices, key ((TL P + TR) P + BL)
     P + BR with P = len(PALETTE)), -1 for codes not in use; ``corner_of_code`` vectorised."""
     n = len(PALETTE)
     table = np.full(n**4, -1, dtype=int)
-    c = corner_codes()
+    c = _corner_codes(layout)
     table[((c[:, 0] * n + c[:, 1]) * n + c[:, 2]) * n + c[:, 3]] = np.arange(len(c))
     return table
 
 
-def corner_of_code(code: tuple[int, int, int, int]) -> int | None:
-    """Row of ``pattern_corners()`` with this code (palette indices TL, TR, BL, BR), or None."""
-    return _code_index().get(tuple(int(v) for v in code))
+def corner_of_code(code: tuple[int, int, int, int], layout: Layout = LAB) -> int | None:
+    """Row of ``pattern_corners(layout)`` with this code (palette indices TL, TR, BL, BR), or None."""
+    return _code_index(layout).get(tuple(int(v) for v in code))
+
+
+@cache
+def grid_index(layout: Layout = LAB) -> tuple[np.ndarray, np.ndarray]:
+    """(boards, rows + 2, cols + 2) corner id at (board, row + 1, col + 1), -2 where there is none
+    (a margin of one all round), and the (N, 3) (board, row, col) of each corner id; read-only."""
+    c = corner_ids(layout)
+    brc = np.column_stack((c.board, c.row, c.col))
+    grid = np.full((len(layout.boards), brc[:, 1].max() + 3, brc[:, 2].max() + 3), -2, dtype=int)
+    grid[brc[:, 0], brc[:, 1] + 1, brc[:, 2] + 1] = np.arange(len(brc))
+    grid.setflags(write=False)
+    brc.setflags(write=False)
+    return grid, brc
 
 
 # --- visibility --------------------------------------------------------------------------------
@@ -323,22 +453,24 @@ def _occluded(origin: np.ndarray, points: np.ndarray, boards: tuple[Board, ...],
     for k, b in enumerate(boards):
         n = b.normal
         denom = d @ n
+        # a segment parallel to the board (denom = 0) gives t = +-inf and NaN hits: never inside
         with np.errstate(divide="ignore", invalid="ignore"):
             t = (np.asarray(b.centre) - origin) @ n / denom
-        hit = origin + t[:, None] * d
-        rel = hit - np.asarray(b.centre)
-        pad = pad_per_m * np.linalg.norm(hit - origin, axis=1)
-        w, h = b.size
-        top = -0.5 * h - b.frame_margin - pad  # paper y (down) relative to the centre row
-        floor = CAMERA_HEIGHT - b.centre[1]
-        inside = ((np.abs(rel @ b.u) <= 0.5 * w + b.frame_margin + pad)
-                  & (rel[:, 1] >= top) & (rel[:, 1] <= floor))
+            hit = origin + t[:, None] * d
+            rel = hit - np.asarray(b.centre)
+            pad = pad_per_m * np.linalg.norm(hit - origin, axis=1)
+            w, h = b.size
+            top = -0.5 * h - b.frame_margin - pad  # paper y (down) relative to the centre row
+            floor = CAMERA_HEIGHT - b.centre[1]
+            inside = ((np.abs(rel @ b.u) <= 0.5 * w + b.frame_margin + pad)
+                      & (rel[:, 1] >= top) & (rel[:, 1] <= floor))
         out |= (own != k) & (t > 1e-9) & (t < 1 - 1e-9) & inside
     return out
 
 
 def visible_points(camera: Camera, pose: Pose, points: np.ndarray, board: np.ndarray,
-                   margin_px: float = 0.0, occluder_px: float = 4.0) -> np.ndarray:
+                   margin_px: float = 0.0, occluder_px: float = 4.0,
+                   layout: Layout = LAB) -> np.ndarray:
     """(N,) bool: which ``points`` (N, 3) on boards ``board`` (N,) the camera at ``pose`` sees: in
     front of it, inside the image (minus ``margin_px``), on the front side of their board, neither
     hidden behind another board nor within ``occluder_px`` of a nearer board's outline."""
@@ -346,35 +478,37 @@ def visible_points(camera: Camera, pose: Pose, points: np.ndarray, board: np.nda
     half = np.array([camera.width / 2.0, camera.height / 2.0]) - margin_px
     vis &= np.all(np.abs(uv) < half, axis=1)
     origin = np.array([pose.x, 0.0, pose.z])
-    normals = np.array([b.normal for b in BOARDS])[board]
-    centres = np.array([b.centre for b in BOARDS])[board]
+    boards = layout.boards
+    normals = np.array([b.normal for b in boards])[board]
+    centres = np.array([b.centre for b in boards])[board]
     vis &= np.einsum("ij,ij->i", origin - centres, normals) > 0.0
-    vis &= ~_occluded(origin, points, BOARDS, board, occluder_px / camera.alpha)
+    vis &= ~_occluded(origin, points, boards, board, occluder_px / camera.alpha)
     return vis
 
 
 def visible_corners(camera: Camera, pose: Pose, margin_px: float = 0.0,
-                    occluder_px: float = 4.0) -> np.ndarray:
-    """(N,) bool: the pattern corners (``pattern_corners``) that the camera at ``pose`` sees (see
-    ``visible_points``)."""
-    return visible_points(camera, pose, pattern_corners(), corner_ids().board, margin_px, occluder_px)
+                    occluder_px: float = 4.0, layout: Layout = LAB) -> np.ndarray:
+    """(N,) bool: the pattern corners (``pattern_corners(layout)``) that the camera at ``pose``
+    sees (see ``visible_points``)."""
+    return visible_points(camera, pose, _corners(layout)[0], corner_ids(layout).board, margin_px,
+                          occluder_px, layout)
 
 
-def shared_corners(camera: Camera, pose: Pose, margin_px: float = 0.0) -> int:
+def shared_corners(camera: Camera, pose: Pose, margin_px: float = 0.0, layout: Layout = LAB) -> int:
     """How many pattern corners the camera sees both at ``pose`` and at the target C3: the most
     correspondences the I2-I3 pair can have there (``visible_corners`` of both views).
 
     The paper assumes enough of the target scene in view all along the path (sec. 4): with a
     conventional camera that holds while the robot's heading stays within about one field of view
     of the target's (see ``rendered_workspace``)."""
-    return int(np.count_nonzero(visible_corners(camera, pose, margin_px)
-                                & _target_view(camera, margin_px)))
+    return int(np.count_nonzero(visible_corners(camera, pose, margin_px, layout=layout)
+                                & _target_view(camera, margin_px, layout)))
 
 
 @cache
-def _target_view(camera: Camera, margin_px: float) -> np.ndarray:
-    """``visible_corners`` at the target C3, once per camera (read-only)."""
-    vis = visible_corners(camera, TARGET, margin_px)
+def _target_view(camera: Camera, margin_px: float, layout: Layout = LAB) -> np.ndarray:
+    """``visible_corners`` at the target C3, once per camera and layout (read-only)."""
+    vis = visible_corners(camera, TARGET, margin_px, layout=layout)
     vis.setflags(write=False)
     return vis
 

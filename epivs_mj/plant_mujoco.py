@@ -19,9 +19,11 @@ class MujocoPlant:
     """Differential-drive robot in MuJoCo; ``pose`` is the true onboard camera pose (eq. 2)."""
 
     def __init__(self, camera: Camera, *, timestep: float = 0.002,
-                 wheel_friction_scale: float = 1.0):
+                 wheel_friction_scale: float = 1.0, scene: str = "lab"):
         self.camera = camera
-        self.world = World(camera, timestep=timestep, wheel_friction_scale=wheel_friction_scale)
+        self.scene = scene  # the world (``world.scene_path``)
+        self.world = World(camera, timestep=timestep, wheel_friction_scale=wheel_friction_scale,
+                           scene=scene)
         self.timestep = self.world.timestep
         self.occlusion = None  # a faults.Occlusion painted over onboard frames while active
         self._renderer = None

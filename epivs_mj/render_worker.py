@@ -45,7 +45,7 @@ class RenderWorkerError(RuntimeError):
     """The render worker could not start or died; the message says why."""
 
 
-def _serve(conn: Connection, camera: Camera, names: list[str]) -> None:
+def _serve(conn: Connection, camera: Camera, names: list[str], scene: str = "lab") -> None:
     """The worker's main loop: ('render', slot, qpos) -> ('done', slot); ('stop',) or EOF ends it."""
     # One core each: llvmpipe on one thread here, the vision on one in the parent. Two parallel
     # pools on two cores wait on each other's descheduled threads (measured: slower than one
@@ -60,7 +60,7 @@ def _serve(conn: Connection, camera: Camera, names: list[str]) -> None:
             from .rendering import Renderer
             from .world import World
 
-            world = World(camera)
+            world = World(camera, scene=scene)
             renderer = Renderer(world.model)
             model, data = world.model, world.data
             shape = (camera.height, camera.width, 3)
@@ -169,13 +169,15 @@ def _tracker_done() -> None:
 
 
 class RenderWorker:
-    """The onboard camera of ``camera`` rendered in a second process (see the module).
+    """The onboard camera of ``camera`` in the world ``scene`` (``world.scene_path``) rendered in a
+    second process (see the module).
 
     Raises ``RenderWorkerError`` when no process can be started here (e.g. inside a daemonic
     pool worker) and ``rendering.RenderBackendError`` when the worker cannot render.
     """
 
-    def __init__(self, camera: Camera):
+    def __init__(self, camera: Camera, scene: str = "lab"):
+        self.scene = scene
         self.shape = (camera.height, camera.width, 3)
         nbytes = int(np.prod(self.shape))
         self._slots: list[shared_memory.SharedMemory] = []
@@ -190,7 +192,7 @@ class RenderWorker:
             ctx = mp.get_context("spawn")  # no inherited GL, OpenCV or thread state
             self._conn, child = ctx.Pipe()
             self._proc = ctx.Process(target=_serve, name="epivs-render",
-                                     args=(child, camera, [s.name for s in self._slots]),
+                                     args=(child, camera, [s.name for s in self._slots], scene),
                                      daemon=True)
             with _main_not_imported():
                 self._proc.start()
@@ -278,12 +280,13 @@ class RenderWorker:
 def for_scenario(scn: Scenario, timestep: float) -> RenderWorker | None:
     """A render worker for a rendered run when the loop can render one frame ahead (latency at
     least one control period, in whole plant steps of ``timestep``) and this process may start
-    one; None to render in-process. Started early, it gets ready while the caller imports on."""
+    one; None to render in-process. It renders the scenario's ``scene``. Started early, it gets
+    ready while the caller imports on."""
     cam = scn.camera
     if round(cam.latency_s / timestep) < round(1.0 / (cam.rate_hz * timestep)) or not available():
         return None
     try:
-        return RenderWorker(cam.camera)
+        return RenderWorker(cam.camera, scn.scene)
     except RenderWorkerError:
         return None
 

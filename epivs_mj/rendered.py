@@ -52,10 +52,10 @@ cv2.setNumThreads(int(os.environ.get("LP_NUM_THREADS", "2")))
 
 
 def params_of(scn: Scenario) -> VisionParams:
-    """Corner pipeline settings from the scenario's ``[vision]``."""
+    """Corner pipeline settings from the scenario's ``[vision]``; the codes of its ``scene``."""
     v = scn.vision
     return VisionParams(lk_window_px=v.lk_window_px, lk_levels=v.lk_levels, fb_max_px=v.fb_max_px,
-                        redetect_every=v.redetect_every)
+                        redetect_every=v.redetect_every, layout=scn.scene)
 
 
 class Corners(NamedTuple):
@@ -235,9 +235,9 @@ class RenderedSensing:
         if par is not None:
             r = r._replace(e22ar=par.e_ab, e2ar2=par.e_ba, n22ar=par.n, inliers22ar=par.inliers)
         if self.needs.pose:  # PnP on the identified corners, whose 3D positions are known
-            from .patterns import pattern_corners
+            from .patterns import layout, pattern_corners
 
-            r = r.with_pose(pnp_pose(pattern_corners()[self._i2.ids], self._i2.pts,
+            r = r.with_pose(pnp_pose(pattern_corners(layout(self.prm.layout))[self._i2.ids], self._i2.pts,
                                      self.needs.alpha_e))
         if self.needs.scale:
             r = r._replace(scale23=scale_error(p2, p3))

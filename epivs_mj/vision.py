@@ -58,6 +58,7 @@ class VisionParams:
     max_gain_ratio: float = 1.15  # largest ratio of the gains of the 4 squares around one corner
     redetect_every: int = 1  # frames between re-detections / re-identifications (1 = every frame)
     check_every: int = 0  # also identify every track again every this many frames (0: never)
+    layout: str = "lab"  # the pattern layout whose codes identify corners (``patterns.layout``)
 
 
 def gray(rgb: np.ndarray) -> np.ndarray:
@@ -160,7 +161,8 @@ def _sample(rgb: np.ndarray, q: np.ndarray) -> np.ndarray:
 
 def identify(rgb: np.ndarray, pts: np.ndarray, prm: VisionParams = VisionParams(),
              known: np.ndarray | None = None) -> np.ndarray:
-    """Identity of each corner (N,) int: its row in ``patterns.pattern_corners()``, or -1.
+    """Identity of each corner (N,) int: its row in ``patterns.pattern_corners(layout)`` (the
+    layout ``prm.layout`` names), or -1.
 
     With ``known`` (N,) int, only the corners marked -2 there are identified; the others keep
     their given identity (-1 or an id), serve as neighbours (grid steps, neighbour check) and
@@ -169,7 +171,7 @@ def identify(rgb: np.ndarray, pts: np.ndarray, prm: VisionParams = VisionParams(
     The 4 squares around a corner (top-left, top-right, bottom-left, bottom-right) are sampled at
     their centres p +- h/2 +- v/2 (``grid_vectors``) and classified (``classify``); the diagonal
     that is darker must hold dark-palette colours, the other light ones (checkerboard parity); the
-    4-tuple is looked up in ``patterns.code_table``. Corners whose code is unknown, whose
+    4-tuple is looked up in the layout's ``patterns.code_table``. Corners whose code is unknown, whose
     colours fit badly, or whose identity is claimed by two corners are -1.
     """
     n = len(pts)
@@ -201,35 +203,26 @@ def identify(rgb: np.ndarray, pts: np.ndarray, prm: VisionParams = VisionParams(
     n_pal = len(patterns.PALETTE)
     key = ((idx[:, 0] * n_pal + idx[:, 1]) * n_pal + idx[:, 2]) * n_pal + idx[:, 3]
     got = np.full(len(ask), -1, dtype=int)
-    got[ok] = patterns.code_table()[key[ok]]
+    lay = patterns.layout(prm.layout)
+    got[ok] = patterns.code_table(lay)[key[ok]]
     uniq, counts = np.unique(got[got >= 0], return_counts=True)
     got[np.isin(got, uniq[counts > 1])] = -1
     if known is not None:  # an identity a given corner holds is claimed twice as well
         got[np.isin(got, np.delete(ids, ask))] = -1
     ids[ask] = got
-    ids[ask] = _neighbour_consistent(p_all, ask, h, v, ids, tree)
+    ids[ask] = _neighbour_consistent(p_all, ask, h, v, ids, tree, lay)
     return ids
 
 
 @cache
-def _codes() -> np.ndarray:
-    """``patterns.corner_codes``, computed once."""
-    return patterns.corner_codes()
-
-
-@cache
-def _grid_index() -> tuple[np.ndarray, np.ndarray]:
-    """(boards, rows + 2, cols + 2) corner id at (board, row + 1, col + 1), -2 where there is none
-    (a margin of one all round), and the (N, 3) (board, row, col) of each corner id."""
-    c = patterns.corner_ids()
-    brc = np.column_stack((c.board, c.row, c.col))
-    grid = np.full((len(patterns.BOARDS), brc[:, 1].max() + 3, brc[:, 2].max() + 3), -2, dtype=int)
-    grid[brc[:, 0], brc[:, 1] + 1, brc[:, 2] + 1] = np.arange(len(brc))
-    return grid, brc
+def _codes(layout: patterns.Layout) -> np.ndarray:
+    """``patterns.corner_codes`` of a layout, computed once."""
+    return patterns.corner_codes(layout)
 
 
 def _neighbour_consistent(p: np.ndarray, ask: np.ndarray, h: np.ndarray, v: np.ndarray,
-                          ids: np.ndarray, tree: cKDTree) -> np.ndarray:
+                          ids: np.ndarray, tree: cKDTree,
+                          layout: patterns.Layout = patterns.LAB) -> np.ndarray:
     """The identities of the corners ``ask`` (rows of ``p`` and ``ids``; h, v theirs), each kept
     only if a grid neighbour (the corner nearest p +- h, p +- v, within a third of a square)
     carries the identity that the board's grid predicts for it.
@@ -241,7 +234,7 @@ def _neighbour_consistent(p: np.ndarray, ask: np.ndarray, h: np.ndarray, v: np.n
     cand = np.flatnonzero(out >= 0)  # rows of ask
     if len(cand) == 0:
         return out
-    grid, brc = _grid_index()
+    grid, brc = patterns.grid_index(layout)
     step = (np.hypot(h[cand, 0], h[cand, 1]) + np.hypot(v[cand, 0], v[cand, 1])) / 2.0
     agree = np.zeros(len(cand), dtype=bool)
     b, r, c = brc[out[cand]].T
@@ -267,7 +260,8 @@ def verified(rgb: np.ndarray, ids: np.ndarray, pts: np.ndarray,
     m = len(ids)
     if m == 0:
         return np.zeros(0, dtype=bool)
-    grid, brc = _grid_index()
+    lay = patterns.layout(prm.layout)
+    grid, brc = patterns.grid_index(lay)
     at = np.full(len(brc) + 2, -1)  # corner id -> row in ids; -2 (no corner) lands on a -1
     at[ids] = np.arange(m)
     b, r, c = brc[ids].T
@@ -285,7 +279,7 @@ def verified(rgb: np.ndarray, ids: np.ndarray, pts: np.ndarray,
     samples = np.stack([_sample(rgb, p + a * h + b_ * v) for a, b_ in offsets], axis=1)
     ok &= np.all(np.isfinite(samples), axis=(1, 2))
     idx, res, gain = classify(np.nan_to_num(samples), prm)
-    ok &= np.all(idx == _codes()[ids], axis=1) & np.all(res < prm.colour_tol, axis=1)
+    ok &= np.all(idx == _codes(lay)[ids], axis=1) & np.all(res < prm.colour_tol, axis=1)
     spread = np.fmax.reduce(gain, axis=1) / np.fmin.reduce(gain, axis=1)
     return ok & (spread < prm.max_gain_ratio)
 

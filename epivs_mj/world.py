@@ -43,9 +43,17 @@ def models_dir() -> Path:
     return shipped.models_dir()
 
 
-def scene_path() -> Path:
-    """Path of ``models/p3dx/scene.xml``."""
-    return models_dir() / "p3dx" / "scene.xml"
+#: The scene file of each world a scenario's ``scene`` names (``patterns.layout`` gives its boards).
+SCENE_FILES = {"lab": "scene.xml", "route": "scene_route.xml"}
+
+
+def scene_path(scene: str = "lab") -> Path:
+    """Path of the world ``scene`` names: ``models/p3dx/scene.xml`` (the lab) or
+    ``models/p3dx/scene_route.xml`` (the route room)."""
+    try:
+        return models_dir() / "p3dx" / SCENE_FILES[scene]
+    except KeyError:
+        raise ValueError(f"unknown scene {scene!r} (one of {', '.join(SCENE_FILES)})") from None
 
 
 def paper_to_mujoco(points: np.ndarray) -> np.ndarray:
@@ -61,11 +69,14 @@ def mujoco_to_paper(points: np.ndarray) -> np.ndarray:
 
 
 class World:
-    """MuJoCo model + data of ``scene.xml`` with named accessors for the robot and its camera."""
+    """MuJoCo model + data of a scene (``scene_path(scene)``, or the file ``path``) with named
+    accessors for the robot and its camera."""
 
     def __init__(self, camera: Camera | None = None, *, path: str | Path | None = None,
-                 timestep: float | None = None, wheel_friction_scale: float = 1.0):
-        self.model = mujoco.MjModel.from_xml_path(str(path or scene_path()))
+                 timestep: float | None = None, wheel_friction_scale: float = 1.0,
+                 scene: str = "lab"):
+        self.scene = scene
+        self.model = mujoco.MjModel.from_xml_path(str(path or scene_path(scene)))
         if timestep is not None:
             self.model.opt.timestep = timestep
         self.data = mujoco.MjData(self.model)
