@@ -36,7 +36,7 @@ from collections.abc import Callable, Iterator
 from pathlib import Path
 from typing import Any
 
-from .scenario import Scenario, from_dict
+from .scenario import Scenario, estimator_of, from_dict
 
 TARGETS = {"exact_steps_per_s": 20_000.0, "points_steps_per_s": 2_000.0, "sweep_speedup_2_workers": 1.6}
 
@@ -304,7 +304,7 @@ def open_loop_stages(repeats: int, periods: int = 10) -> dict[str, Any]:
             if len(common) >= 8:
                 pa = centred(np.array([i1[i] for i in common]), cam.width, cam.height)
                 pb = centred(np.array([i2[i] for i in common]), cam.width, cam.height)
-                pair_epipoles(pa, pb, scn.vision.estimator, scn.vision.ransac_px)
+                pair_epipoles(pa, pb, estimator_of(scn), scn.vision.ransac_px, alpha=scn.controller.alpha_e)
             t4 = time.perf_counter()
             for k, a, b in (("physics", t0, t1), ("render", t1, t2), ("tracking", t2, t3),
                             ("estimation", t3, t4)):

@@ -218,8 +218,13 @@ def _homography_rms(qa: np.ndarray, qb: np.ndarray) -> float:
 
 
 def pair_epipoles(pa: np.ndarray, pb: np.ndarray, method: str = "8point",
-                  ransac_px: float = 1.0, planar_px: float = PLANAR_RMS_PX) -> PairEstimate:
-    """Epipoles (e_ab, e_ba) of one pair, with the number of correspondences and inliers."""
+                  ransac_px: float = 1.0, planar_px: float = PLANAR_RMS_PX,
+                  alpha: float = math.nan) -> PairEstimate:
+    """Epipoles (e_ab, e_ba) of one pair, with the number of correspondences and inliers.
+
+    ``method = "planar"``: the 2-parameter essential matrix of a level camera moving in the plane
+    (``planar.planar_epipoles``), which needs ``alpha`` (px) and points relative to the principal
+    point; the others fit a general F."""
     n = len(pa)
     if n < MIN_POINTS:
         return PairEstimate(math.nan, math.nan, n, 0, False, "too few correspondences")
@@ -228,7 +233,16 @@ def pair_epipoles(pa: np.ndarray, pb: np.ndarray, method: str = "8point",
     (Ta, qa), (Tb, qb) = hartley_normalise(pa), hartley_normalise(pb)
     if _homography_rms(qa, qb) / Tb[0, 0] < planar_px:
         return PairEstimate(math.nan, math.nan, n, 0, False, NO_PARALLAX)
-    if method == "8point":  # the normalisation of the guard serves the 8-point fit too
+    if method == "planar":
+        from .planar import planar_epipoles
+
+        if not alpha > 0.0:
+            raise ValueError("the planar estimator needs the camera's alpha (px)")
+        got = planar_epipoles(pa, pb, alpha, ransac_px)
+        if got is None:
+            return PairEstimate(math.nan, math.nan, n, 0, False, "degenerate E")
+        e_ab, e_ba, inliers = got
+    elif method == "8point":  # the normalisation of the guard serves the 8-point fit too
         e_ab, e_ba = epipoles_8point(Ta, qa, Tb, qb)
         inliers = n
     else:

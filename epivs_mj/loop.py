@@ -33,7 +33,7 @@ from .laws import make_law, needs_of
 from .plant import Plant
 from .route import Route, RouteError, RouteLaw, aim, distance_to_path, path_length
 from .route import for_scenario as route_of
-from .scenario import Scenario, dumps
+from .scenario import Scenario, dumps, estimator_of
 from .sensing import ExactSensing, PointsSensing, Reading, Sensing, SensingFailure, paper_points
 
 #: Consecutive periods without a usable epipole before the run stops with ``invalid_epipole``.
@@ -78,7 +78,9 @@ def make_sensing(scn: Scenario, plant: Plant, rng: np.random.Generator) -> Sensi
         points = point_cloud(scn) if want else None
         return ExactSensing(cam, scn.camera.noise_px, rng, points)
     if scn.sensing == "points":
-        return PointsSensing(cam, point_cloud(scn), scn.camera.noise_px, rng)
+        est = estimator_of(scn) if scn.vision.estimator in ("auto", "planar") else "8point"
+        return PointsSensing(cam, point_cloud(scn), scn.camera.noise_px, rng, method=est,
+                             alpha_e=scn.controller.alpha_e)
     from .render_worker import for_scenario
 
     worker = for_scenario(scn, plant.timestep)  # first: it starts while the vision imports

@@ -30,7 +30,8 @@ class Needs(NamedTuple):
     #: the camera pose (``Reading.pose_x``, ``pose_z``, ``pose_phi``): the true pose under exact
     #: sensing, ``pnp_pose`` with ``alpha_e`` under points and rendered sensing.
     pose: bool = False
-    #: the I2-I3 feature scale error (``Reading.scale23``, ``scale_error``).
+    #: the I2-I3 feature scale error (``Reading.scale23``, ``scale_error``), zoom and horizontal
+    #: shift (``Reading.zoom23``, ``Reading.shift23``, ``zoom_shift``).
     scale: bool = False
     #: the believed alpha_x (px) that ``pnp_pose`` uses.
     alpha_e: float = math.nan
@@ -72,6 +73,29 @@ def pnp_pose(world: np.ndarray, uv: np.ndarray, alpha_e: float) -> Pose | None:
     c = -R.T @ tvec.reshape(3)
     pose = Pose(float(c[0]), float(c[2]), math.atan2(R[0, 2], R[0, 0]))
     return pose if all(map(math.isfinite, pose)) else None
+
+
+def zoom_shift(p2: np.ndarray, p3: np.ndarray) -> tuple[float, float]:
+    """(z, u): the least-squares fit p2 = (1 + z) p3 + (u, v) of matched image points (N, 2) of
+    I2 and I3 (px); (NaN, NaN) with fewer than 2 points or no spread.
+
+    z is how much larger I2 looks than I3 (negative behind the view of I3, zero at it), whatever
+    the direction of the motion; u, the horizontal shift left once the zoom is removed, is about
+    alpha (phi2 - phi3) for two views from one place (a turn moves every point by about alpha
+    times the angle), plus the parallax of a lateral offset and -z times the epipole: the image
+    cues of a robot's heading toward a view and its distance to it, robust where the epipoles of a
+    forward pair are not (``route``)."""
+    p2 = np.asarray(p2, dtype=float).reshape(-1, 2)
+    p3 = np.asarray(p3, dtype=float).reshape(-1, 2)
+    if len(p3) < 2:
+        return math.nan, math.nan
+    m2, m3 = p2.mean(axis=0), p3.mean(axis=0)
+    c3 = p3 - m3
+    den = float(np.einsum("ij,ij->", c3, c3))
+    if den <= 0.0:
+        return math.nan, math.nan
+    k = float(np.einsum("ij,ij->", p2 - m2, c3)) / den
+    return k - 1.0, float(m2[0] - k * m3[0])
 
 
 def scale_error(p2: np.ndarray, p3: np.ndarray) -> float:

@@ -39,8 +39,8 @@ from .fundamental import NO_PARALLAX, PLANAR_RMS_PX, PairEstimate, pair_epipoles
 from .geometry import TARGET, Pose
 from .measures import EPIPOLES_ONLY, pnp_pose, scale_error
 from .render_worker import RenderWorker
-from .scenario import Scenario
-from .sensing import Reading, SensingFailure, rms_distance
+from .scenario import Scenario, estimator_of
+from .sensing import Reading, SensingFailure, _zoom_shift, rms_distance
 from .vision import Tracker, VisionParams, centred, detect_identified
 
 NAN = math.nan
@@ -92,6 +92,8 @@ class RenderedSensing:
         self.cam = scn.camera.camera
         self.noise = scn.camera.noise_px
         self.vision = scn.vision
+        self.estimator = estimator_of(scn)
+        self.alpha_e = scn.controller.alpha_e  # the belief the planar estimator uses
         self.rng = rng
         self.prm = params_of(scn)
         self.tracker = Tracker(self.prm)
@@ -134,7 +136,8 @@ class RenderedSensing:
         n = len(pa)
         if n < self.min_n:
             return PairEstimate(NAN, NAN, n, 0, False, f"{n} correspondences < {self.min_n}")
-        est = pair_epipoles(pa, pb, self.vision.estimator, self.vision.ransac_px, self.planar_px)
+        est = pair_epipoles(pa, pb, self.estimator, self.vision.ransac_px, self.planar_px,
+                            alpha=self.alpha_e)
         if not est.valid:
             return est
         prev = self._last.get(name)
@@ -213,10 +216,10 @@ class RenderedSensing:
                                  f"with the current view, fewer than vision.min_corners = "
                                  f"{self.min_n}")
         p13 = self._pair("13", *self._i1.matched(self._i3))
-        if not p13.valid:
+        if not p13.valid and p13.reason != NO_PARALLAX:  # no parallax: the key is a turn away
             raise SensingFailure("lost_key", f"key {key.index}: I1-I3 ({p13.n} correspondences): "
                                  f"{p13.reason}")
-        self._first = True
+        self._first = p13.valid
         return p13.e_ab, p13.e_ba, self._read(*([time.perf_counter()] * 3))
 
     def measure(self, c2: Pose) -> Reading:
@@ -269,7 +272,7 @@ class RenderedSensing:
             r = r.with_pose(pnp_pose(pattern_corners(layout(self.prm.layout))[self._i2.ids], self._i2.pts,
                                      self.needs.alpha_e))
         if self.needs.scale:
-            r = r._replace(scale23=scale_error(p2, p3))
+            r = r._replace(scale23=scale_error(p2, p3), **_zoom_shift(p2, p3))
         return r
 
     def store_aligned(self) -> None:

@@ -10,22 +10,34 @@ plant and stores a key every ``route.key_spacing_m`` of path and wherever its he
 ``route.key_turn_deg`` since the last key; the last key is taken at rest at the path's end.
 
 Repeat (``RouteLaw``), key by key: segment k uses I1 = the image where the segment began and
-I3 = key k, with the law's settings of ``[controller]`` and the belief d23_m = d12_m =
-``route.key_spacing_m``.
+I3 = key k. Each period measures the current image against the key's by the least-squares fit
+p2 = (1 + zoom23) p3 + (shift23, v) of their matched points (``measures.zoom_shift``): zoom23 is
+negative behind the key and zero at it; shift23 is about alpha times the heading difference, plus
+the parallax of a lateral offset.
 
-* Every key but the last: step 1 of the law (eqs. 12-18, T = ``route.segment_T_s``) puts the robot
-  on the key's optical axis facing it, or nothing when it already lies within ``route.axis_deg`` of
-  that axis; then the *approach*: v = ``approach_mps`` sat(-scale23 / ``approach_scale``) along the
-  axis (scale23 the I2-key image scale error, ``measures.scale_error``: negative behind the key),
-  w = -k_w sat(e23) of the bounded law (16). The key is *reached*, and the robot moves on to the
-  next without stopping, once the approach runs and the image scale error to the key is above
-  -``route.switch_scale`` (about that fraction of the scene's depth before the key, or past it).
-* The last key: the whole law (steps 1 and 2, eqs. 12-22, and its stop) when the segment's I1 is
-  off the key's axis. A segment that starts on the axis (|e31| < ``controller.aligned_tol_px``, the
-  usual end of a straight, where e12 = e13 all the way and (19)-(21) cannot see the depth) takes
-  step 1, then the approach with w from e23 and, within ``switch_scale`` of the key, from the
-  aligned image I2ar (eq. 22), and stops once |scale23| < ``route.stop_scale`` for
-  ``controller.stop_periods`` periods.
+* *Turn*: while |atan(shift23 / alpha)| > ``route.turn_deg``, the robot turns on the spot,
+  w = -``k_heading`` atan(shift23 / alpha), down to half of it.
+* *Approach*: v = ``approach_mps`` sat(-zoom23 / ``approach_scale``); w = -``k_heading``
+  atan(e23 / alpha), toward the key's position, while the key is far (zoom23 < -``NEAR_ZOOM``)
+  with ``route.steer = "epipole"``; else as in the turn, toward the key's view (near a key its
+  position and its view can point apart: keys 30 deg apart at a turn stand a few cm apart).
+* A key but the last is *reached*, and the robot moves on to the next without stopping, once
+  zoom23 > -``route.switch_scale`` (about that fraction of the scene's depth before the key, or
+  past it), or once the current image and the key have no parallax (``Reading.no_parallax23``:
+  a homography explains the pair; the robot stands where the key was taken and a turn is left,
+  which the turn does before it moves on).
+* The last key stops once |zoom23| < ``route.stop_scale`` and |atan(shift23 / alpha)| <
+  ``route.stop_deg`` for ``controller.stop_periods`` periods. With ``route.final = "law"`` the
+  last key gets the paper's whole law instead (steps 1 and 2, eqs. 12-22, and its stop, with the
+  belief d23_m = d12_m = ``route.key_spacing_m``) when the segment's I1 is off the key's axis
+  (|e31| >= ``controller.aligned_tol_px``).
+
+Why not the three-view law for every key: consecutive keys of a straight lie on each other's
+optical axis, where e12 = e13 all along (depth unobservable, the aligned start of the design
+notes) and the epipoles of the forward pair are ill-conditioned (rotation and lateral translation
+look alike through a 56 deg lens: with 0.5 px of corner noise the epipoles of a 1 m forward pair
+in the route room are hundreds of px off). The scale and the shift of the whole image are
+averages over every matched corner and stay well defined there.
 
 A key whose image cannot be matched with the current view ends the run with
 ``stop_reason = "lost_key"`` and the key's index in the message.
@@ -41,11 +53,15 @@ from typing import NamedTuple
 
 import numpy as np
 
-from .controller import Command, EpipolarSMC, Gains, sat_sign
+from .controller import Command, EpipolarSMC, Gains
 from .geometry import Pose
 from .laws.becerra2011 import measured
 from .measures import Needs
 from .sensing import Reading
+
+#: The approach steers toward a key's position (``route.steer = "epipole"``) while zoom23 is
+#: below minus this (the key about a tenth of the scene's depth away, or farther).
+NEAR_ZOOM = 0.1
 
 #: Pure pursuit of the teach: look-ahead distance (m) and the tolerance of the path's end (m).
 LOOKAHEAD_M = 0.4
@@ -323,77 +339,73 @@ def path_length(path: np.ndarray) -> float:
 
 
 class RouteLaw:
-    """The paper's law key by key (the module's rule); ``begin`` each segment, then one call per
-    period. ``reached`` turns true in the period that key is reached (not for the last key, whose
-    arrival is the command's ``stop``)."""
+    """The route's rule, key by key (the module's docstring); ``begin`` each segment, then one
+    call per period. ``reached`` turns true in the period a key but the last is reached (the last
+    key's arrival is the command's ``stop``)."""
 
     needs = Needs(scale=True)
     retreats = False
 
     def __init__(self, gains: Gains, spec):
         self.spec = spec
-        base = replace(gains, d23_m=spec.key_spacing_m, d12_m=spec.key_spacing_m)
-        self.last_gains = base
-        self.seg_gains = replace(base, T_s=spec.segment_T_s)
-        self.smc = EpipolarSMC(self.seg_gains)
-        self.phase = "step1"
+        self.gains = replace(gains, d23_m=spec.key_spacing_m, d12_m=spec.key_spacing_m)
+        self.smc = EpipolarSMC(self.gains)
+        self.phase = "approach"
         self.last = False
         self.reached = False
         self._t0 = 0.0
-        self._near = False
         self._still = 0
+        self._cmd = Command(0.0, 0.0, 0.0, 0.0, 2, "hold", 0.0, 0.0)
 
     def begin(self, t: float, e13: float, e31: float, first: Reading, last: bool) -> None:
         """Start a segment at time ``t`` toward a key (``last``: the route's last key)."""
-        g = self.last_gains if last else self.seg_gains
-        self.smc = EpipolarSMC(g)
-        self.last, self.reached, self._t0 = last, False, t
-        self._near, self._still = False, 0
-        aligned = abs(e31) < g.aligned_tol_px
-        self.smc.reset(e13, e31, first.e23, first.e32, check=False)
-        on_axis = abs(math.degrees(math.atan(first.e32 / g.alpha_e))) <= self.spec.axis_deg
-        if last and not aligned:
-            self.phase = "law"
-        else:
-            self.phase = "approach" if on_axis else "step1"
+        g = self.gains
+        self.last, self.reached, self._t0, self._still = last, False, t, 0
+        law = (last and self.spec.final == "law" and math.isfinite(e31)
+               and abs(e31) >= g.aligned_tol_px and not first.no_parallax23)
+        if law:
+            self.smc = EpipolarSMC(g)
+            self.smc.reset(e13, e31, first.e23, first.e32)
+        self.phase = "law" if law else ("turn" if abs(self._angle(first)) > self.spec.turn_deg
+                                        else "approach")
 
     def reset(self, e13: float, e31: float, first: Reading) -> None:
         """``laws.Law.reset``: a one-key route from time 0."""
         self.begin(0.0, e13, e31, first, last=True)
 
-    def __call__(self, t: float, r: Reading) -> Command:
-        tr = t - self._t0
-        if self.phase == "law":
-            return self.smc(tr, measured(r))
-        if self.phase == "step1":
-            if not (math.isfinite(r.e23) and math.isfinite(r.e32)):
-                return self.smc.hold()
-            cmd = self.smc(tr, measured(r))
-            if self.smc.step == 1:
-                return cmd
-            self.phase = "approach"  # step 1 done (T, or I2-I3 without parallax)
-        return self._approach(r)
+    def _angle(self, r: Reading) -> float:
+        """atan(shift23 / alpha) (deg): how far the key's view is turned from the current one."""
+        return math.degrees(math.atan(r.shift23 / self.gains.alpha_e)) if math.isfinite(
+            r.shift23) else 0.0
 
-    def _approach(self, r: Reading) -> Command:
-        """Along the key's axis toward it (the module's rule)."""
-        g, sp = self.smc.g, self.spec
-        scale = r.scale23
-        if not math.isfinite(scale):
-            return self.smc.hold()
-        store = False
-        if not self.last and scale >= -sp.switch_scale:
-            self.reached = True
+    def _hold(self) -> Command:
+        self._cmd = self._cmd._replace(v=self._cmd.v * self.gains.hold_decay,
+                                       w=self._cmd.w * self.gains.hold_decay, mode="hold")
+        return self._cmd
+
+    def __call__(self, t: float, r: Reading) -> Command:
+        if self.phase == "law":
+            return self.smc(t - self._t0, measured(r))
+        sp, g = self.spec, self.gains
+        if not (math.isfinite(r.zoom23) and math.isfinite(r.shift23)):
+            return self._hold()
+        angle = self._angle(r)
+        w = -sp.k_heading * math.radians(angle)
+        if (self.phase == "approach" and sp.steer == "epipole" and math.isfinite(r.e23)
+                and r.zoom23 < -NEAR_ZOOM):
+            w = -sp.k_heading * math.atan(r.e23 / g.alpha_e)
+        if self.phase == "turn" and abs(angle) <= 0.5 * sp.turn_deg:
+            self.phase = "approach"
         if self.last:
-            self._still = self._still + 1 if abs(scale) < sp.stop_scale else 0
+            done = abs(r.zoom23) < sp.stop_scale and abs(angle) < sp.stop_deg
+            self._still = self._still + 1 if done else 0
             if self._still >= g.stop_periods:
                 return Command(0.0, 0.0, 0.0, 0.0, 2, "stop", 0.0, 0.0, stop=True)
-            if not self._near and scale >= -sp.switch_scale:
-                self._near = store = True  # from here the heading of I2ar, eq. (22)
-        v = sp.approach_mps * max(-1.0, min(1.0, -scale / sp.approach_scale))
-        e_rot = r.e22ar if self._near else r.e23
-        w = -g.k_w * sat_sign(e_rot, g.boundary_px) if math.isfinite(e_rot) else 0.0
-        v_s = max(-g.v_max, min(g.v_max, v))
-        w_s = max(-g.w_max, min(g.w_max, w))
-        cmd = Command(v_s, w_s, v, w, 2, "approach", 0.0, 0.0, store_aligned=store)
-        self.smc._last = cmd  # a hold repeats (and decays) the approach's command
+        elif self.phase == "approach" and (r.zoom23 > -sp.switch_scale or r.no_parallax23):
+            self.reached = True
+        v = 0.0 if self.phase == "turn" else sp.approach_mps * max(
+            -1.0, min(1.0, -r.zoom23 / sp.approach_scale))
+        cmd = Command(max(-g.v_max, min(g.v_max, v)), max(-g.w_max, min(g.w_max, w)), v, w, 2,
+                      self.phase, 0.0, 0.0)
+        self._cmd = cmd
         return cmd

@@ -172,10 +172,14 @@ class PointsSpec:
 class VisionSpec:
     """The image pipeline of ``sensing = "rendered"`` (corners, Lucas-Kanade, F, epipoles)."""
 
-    estimator: str = _f("magsac", "F estimator: magsac (MAGSAC++), ransac or lmeds (robust, the "
-                        "inliers refitted by the 8-point algorithm and refined to the least Sampson "
-                        "error) or 8point (the paper's plain algorithm on every correspondence)",
-                        choices=("magsac", "ransac", "lmeds", "8point"))
+    estimator: str = _f("auto", "epipole estimator: magsac (MAGSAC++), ransac or lmeds (robust, "
+                        "the inliers refitted by the 8-point algorithm and refined to the least "
+                        "Sampson error), 8point (the paper's plain algorithm on every "
+                        "correspondence), planar (the 2-parameter essential matrix of a level camera "
+                        "moving in the plane, epivs_mj.planar, with the controller's alpha) or auto "
+                        "(planar on a [route], magsac otherwise; points sensing: planar on a "
+                        "[route], the paper's 8point otherwise)",
+                        choices=("auto", "magsac", "ransac", "lmeds", "8point", "planar"))
     ransac_px: float = _f(1.0, "inlier threshold of magsac / ransac (px)", gt=0.0, le=100.0)
     min_corners: int = _f(30, "fewest correspondences a pair may have before it is invalid; the run "
                           "stops when the current image tracks fewer", ge=8, le=100_000)
@@ -188,6 +192,14 @@ class VisionSpec:
                           gt=0.0, le=1000.0)
     max_jump_px: float = _f(200.0, "an epipole that moves more than this in one period (far from the "
                             "target) is flagged implausible and held (px)", gt=0.0, le=1e6)
+
+
+def estimator_of(scn) -> str:
+    """The epipole estimator a scenario's ``vision.estimator`` names, "auto" resolved."""
+    est = scn.vision.estimator
+    if est != "auto":
+        return est
+    return "planar" if scn.route.active else ("magsac" if scn.sensing == "rendered" else "8point")
 
 
 @dataclass(frozen=True)
@@ -222,29 +234,44 @@ class RouteSpec:
     keys_dir: str = _f("", "a folder written by ``epivs-mj teach`` (keys.json and the key images) to "
                        "repeat instead of teaching; relative paths are from the working folder")
     key_spacing_m: float = _f(1.0, "teach: a key image every this much path (m); also the law's "
-                              "belief of the distance to the next key (d23_m, d12_m of a segment)",
+                              "belief of the distance to a key (d23_m, d12_m) with final = law",
                               ge=0.1, le=100.0)
     key_turn_deg: float = _f(30.0, "teach: and a key wherever the heading has turned this much since "
                              "the last key (deg)", gt=0.0, le=180.0)
     teach_speed_mps: float = _f(0.3, "teach: the speed the robot drives the path at (m/s)", gt=0.0,
                                 le=1.2)
-    segment_T_s: float = _f(4.0, "duration T of step 1 (eq. 18) on the way to every key but the "
-                            "last (s; the last key uses controller.T_s)", ge=0.1)
-    axis_deg: float = _f(3.0, "a segment starts straight in the approach when the robot already "
-                         "lies within this of the key's optical axis, |atan(e32 / alpha)| (deg)",
-                         ge=0.0, le=45.0)
-    approach_mps: float = _f(0.3, "approach (after step 1): the speed along the key's axis (m/s), "
-                             "slowing within approach_scale of the key", gt=0.0, le=1.2)
-    approach_scale: float = _f(0.05, "approach: v = approach_mps times -scale23 / this, clipped to "
-                               "[-1, 1] (scale23: the I2-key image scale error, "
-                               "measures.scale_error)", gt=0.0, le=1.0)
-    switch_scale: float = _f(0.03, "the robot moves on to the next key once step 1 is done and "
-                             "the image scale error to this key (scale23, negative behind it) is "
-                             "above -this: about this fraction of the scene's depth before the key",
-                             gt=0.0, le=1.0)
-    stop_scale: float = _f(0.001, "last key reached along its axis (a segment that starts on the "
-                           "key's axis, where e12 cannot give the depth): |scale23| below this for "
-                           "controller.stop_periods periods", gt=0.0, le=1.0)
+    segment_T_s: float = _f(4.0, "duration T of step 1 (eq. 18) on the way to a key (s; with "
+                            "final = law the last key takes controller.T_s)", ge=0.1)
+    axis_deg: float = _f(5.0, "a segment skips step 1 when the robot already lies within this of "
+                         "the key's optical axis and faces the key within this, |atan(e32 / alpha)| "
+                         "and |atan(e23 / alpha)| (deg)", ge=0.0, le=45.0)
+    turn_deg: float = _f(10.0, "a segment first turns on the spot while the key's view is turned "
+                         "more than this from the current one, |atan(shift23 / alpha)| (deg), "
+                         "down to half of it", gt=0.0, le=90.0)
+    k_heading: float = _f(1.0, "w = -k_heading atan(shift23 / alpha) (1/s): the robot turned toward "
+                          "the key's view (shift23: the horizontal shift of the current image "
+                          "against the key's with the scale removed, measures.zoom_shift)", gt=0.0,
+                          le=100.0)
+    steer: str = _f("epipole", "the approach's w: epipole, -k_heading atan(e23 / alpha), toward the "
+                    "key's position (from F; converges on the taught path in the ideal sensings), "
+                    "or image, -k_heading atan(shift23 / alpha), toward the key's view (robust to "
+                    "noise, but a lateral offset stays)", choices=("epipole", "image"))
+    approach_mps: float = _f(0.3, "the approach: the speed toward the key (m/s), slowing within "
+                             "approach_scale of it", gt=0.0, le=1.2)
+    approach_scale: float = _f(0.05, "the approach: v = approach_mps sat(-zoom23 / this) "
+                               "(zoom23: how much larger the current image looks than the "
+                               "key's, negative behind it, measures.zoom_shift)", gt=0.0, le=1.0)
+    switch_scale: float = _f(0.03, "the robot moves on to the next key without stopping once "
+                             "zoom23 > -this (about this fraction of the scene's depth before the "
+                             "key, or past it) or the two views have no parallax", gt=0.0, le=1.0)
+    stop_scale: float = _f(0.001, "the last key is reached once |zoom23| is below this ...",
+                           gt=0.0, le=1.0)
+    stop_deg: float = _f(0.2, "... and |atan(shift23 / alpha)| below this (deg), for "
+                         "controller.stop_periods periods", gt=0.0, le=45.0)
+    final: str = _f("approach", "the last key: approach (as every key, then the stop above) or law "
+                    "(the paper's whole law, steps 1 and 2 with its stop, from the segment's first "
+                    "image; it needs that image off the key's axis, e.g. after a turn)",
+                    choices=("approach", "law"))
     start_offset_m: tuple = _f((0.0, 0.0), "the repeat starts at the taught start plus [dx, dz] (m, "
                                "the scene frame)", length=2, ge=-MAX_START_M, le=MAX_START_M)
     start_offset_deg: float = _f(0.0, "and with its heading turned by this (deg)", ge=-180.0,

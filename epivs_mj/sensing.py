@@ -23,7 +23,7 @@ import numpy as np
 
 from .fundamental import INVALID, NO_PARALLAX, PairEstimate, pair_epipoles
 from .geometry import TARGET, Camera, Pose, epipole
-from .measures import EPIPOLES_ONLY, Needs, pnp_pose, scale_error
+from .measures import EPIPOLES_ONLY, Needs, pnp_pose, scale_error, zoom_shift
 
 NAN = math.nan
 
@@ -84,6 +84,10 @@ class Reading(NamedTuple):
     #: Scale of I2 against I3 about the image centre (``measures.scale_error``; NaN unless the law
     #: asks for it, ``measures.Needs.scale``).
     scale23: float = NAN
+    #: Zoom of I2 against I3 and its horizontal shift (px) once the zoom is removed
+    #: (``measures.zoom_shift``; with ``scale23``).
+    zoom23: float = NAN
+    shift23: float = NAN
 
     def with_pose(self, pose: Pose | None) -> Reading:
         """This reading with the measured pose (NaN where ``pose`` is None)."""
@@ -127,6 +131,12 @@ class Sensing(Protocol):
     def target_match_px(self) -> float:
         """RMS distance (px) between the current image's points and the same points in the target
         image I3, NaN where it cannot be known (the arrival check of ``controller.stop_image_px``)."""
+
+
+def _zoom_shift(p2: np.ndarray, p3: np.ndarray) -> dict[str, float]:
+    """``Reading`` fields zoom23, shift23 of matched I2, I3 points (``measures.zoom_shift``)."""
+    zoom, shift = zoom_shift(p2, p3)
+    return {"zoom23": zoom, "shift23": shift}
 
 
 class ExactSensing:
@@ -177,21 +187,22 @@ class ExactSensing:
         if self.needs.pose:
             r = r.with_pose(c2)  # exact: the true pose
         if self.needs.scale:
-            scale, match = self._scale(c2)
-            r = r._replace(scale23=scale, match23_px=match)
+            scale, zoom, shift, match = self._scale(c2)
+            r = r._replace(scale23=scale, zoom23=zoom, shift23=shift, match23_px=match)
         return r
 
-    def _scale(self, c2: Pose) -> tuple[float, float]:
-        """``measures.scale_error`` and the RMS distance of the noiseless pinhole images of the
-        scene's points at ``c2`` and at the target."""
+    def _scale(self, c2: Pose) -> tuple[float, float, float, float]:
+        """``measures.scale_error``, ``zoom_shift`` and the RMS distance of the noiseless
+        pinhole images of the scene's points at ``c2`` and at the target."""
         if self.scene_points is None:
-            return NAN, NAN
+            return NAN, NAN, NAN, NAN
         ua, va = self.camera.project(c2, self.scene_points)
         ub, vb = self.camera.project(self.target, self.scene_points)
         both = va & vb
         if not both.any():
-            return NAN, NAN
-        return scale_error(ua[both], ub[both]), rms_distance(ua[both], ub[both])
+            return NAN, NAN, NAN, NAN
+        pa, pb = ua[both], ub[both]
+        return (scale_error(pa, pb), *zoom_shift(pa, pb), rms_distance(pa, pb))
 
     def store_aligned(self) -> None:
         self._ar = self._c2
@@ -215,17 +226,18 @@ class PointsSensing:
         camera: the true camera (focal, pixel size, principal point offset, image size).
         points: (N, 3) world points (x, y down, z) in the target frame.
         noise_px: std of the Gaussian noise added to every image point (px).
-        method: "8point" (the paper's), "ransac" or "lmeds".
+        method: "8point" (the paper's), "ransac", "lmeds", "magsac" or "planar" (with alpha_e).
     """
 
     def __init__(self, camera: Camera, points: np.ndarray, noise_px: float = 0.0,
                  rng: np.random.Generator | None = None, method: str = "8point",
-                 min_points: int = 8):
+                 min_points: int = 8, alpha_e: float = math.nan):
         self.camera = camera
         self.points = np.asarray(points, dtype=float)
         self.noise = noise_px
         self.rng = rng or np.random.default_rng(0)
         self.method = method
+        self.alpha_e = alpha_e  # the believed alpha of ``method = "planar"``
         self.min_points = max(8, min_points)
         self.occlusion = None  # a faults.Occlusion, set by the loop
         self.needs = EPIPOLES_ONLY
@@ -253,7 +265,7 @@ class PointsSensing:
     def _pair(self, pa: np.ndarray, pb: np.ndarray) -> PairEstimate:
         if len(pa) < self.min_points:
             return PairEstimate(NAN, NAN, len(pa), 0, False, "too few correspondences")
-        return pair_epipoles(pa, pb, self.method)
+        return pair_epipoles(pa, pb, self.method, alpha=self.alpha_e)
 
     def start(self, c1: Pose) -> tuple[float, float]:
         self._i3 = self.image(self.target)
@@ -273,7 +285,7 @@ class PointsSensing:
         self._i3 = self.image(key.pose)
         self._i1, self._ar = self._i2, None
         p13 = self._pair(*self._matched(self._i1, self._i3))
-        if not p13.valid:
+        if not p13.valid and p13.reason != NO_PARALLAX:  # no parallax: the key is a turn away
             raise SensingFailure("lost_key", f"key {key.index}: I1-I3 ({p13.n} correspondences): "
                                  f"{p13.reason}")
         return p13.e_ab, p13.e_ba, self._read(time.perf_counter())
@@ -305,7 +317,7 @@ class PointsSensing:
             uv, vis = self._i2
             r = r.with_pose(pnp_pose(self.points[vis], uv[vis], self.needs.alpha_e))
         if self.needs.scale:
-            r = r._replace(scale23=scale_error(p2, p3))
+            r = r._replace(scale23=scale_error(p2, p3), **_zoom_shift(p2, p3))
         return r
 
     def store_aligned(self) -> None:
