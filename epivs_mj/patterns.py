@@ -258,10 +258,10 @@ def path_poses(waypoints: list[tuple[float, float]], step: float = 0.25,
     w = [np.asarray(p, dtype=float) for p in waypoints]
     heads = [math.atan2(-(b - a)[0], (b - a)[1]) for a, b in zip(w[:-1], w[1:], strict=True)]
     for i, (a, b) in enumerate(zip(w[:-1], w[1:], strict=True)):
-        if i > 0:  # the turn at a, from the previous heading to this one
+        if i > 0:  # the turn at a, from the previous heading (arrival) to this one (excluded)
             turn = math.remainder(heads[i] - heads[i - 1], 2.0 * math.pi)
             n = max(1, int(math.ceil(abs(math.degrees(turn)) / turn_step_deg)))
-            out.extend(Pose(float(a[0]), float(a[1]), heads[i - 1] + turn * k / n) for k in range(1, n))
+            out.extend(Pose(float(a[0]), float(a[1]), heads[i - 1] + turn * k / n) for k in range(n))
         length = float(np.linalg.norm(b - a))
         n = max(1, int(math.ceil(length / step)))
         last = i == len(heads) - 1

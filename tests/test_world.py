@@ -112,9 +112,31 @@ def test_wheel_friction_scale_causes_slip():
     assert bad.camera_pose().z - (-3.0) < 0.5 * (good.camera_pose().z - (-3.0))
 
 
+@pytest.fixture(scope="module")
+def route_world() -> World:
+    return World(Camera(), scene="route")
+
+
+def test_scene_path_names_both_scenes():
+    assert scene_path() == scene_path("lab") and scene_path("lab").name == "scene.xml"
+    assert scene_path("route").name == "scene_route.xml" and scene_path("route").is_file()
+    with pytest.raises(ValueError):
+        scene_path("moon")
+    assert patterns.layout("lab") is patterns.LAB and patterns.layout("route") is patterns.ROUTE
+    assert patterns.LAB.boards == patterns.BOARDS
+
+
 def test_scene_boards_match_patterns(world: World):
+    _check_boards(world, patterns.LAB, "board")
+
+
+def test_route_scene_boards_match_patterns(route_world: World):
+    _check_boards(route_world, patterns.ROUTE, "route")
+
+
+def _check_boards(world: World, layout: patterns.Layout, prefix: str) -> None:
     m, d = world.model, world.data
-    for b in patterns.BOARDS:
+    for b in layout.boards:
         g = m.geom(f"pattern_{b.name}")
         w, h = b.size
         np.testing.assert_allclose(m.geom_size[g.id][:2], [w / 2, h / 2], atol=1e-5)
@@ -127,7 +149,7 @@ def test_scene_boards_match_patterns(world: World):
         np.testing.assert_allclose(u, b.u, atol=1e-5)
         np.testing.assert_allclose(n, b.normal, atol=1e-5)
         tex = m.mat_texid[m.geom_matid[g.id]]
-        assert m.texture(int(np.max(tex))).name == f"board_{b.name}"
+        assert m.texture(int(np.max(tex))).name == f"{prefix}_{b.name}"
         # the frame stands on the floor; a board below camera height keeps its frame below it
         fg = m.geom(f"board_{b.name}")
         frame_top = d.geom_xpos[fg.id][2] + m.geom_size[fg.id][1]
@@ -153,22 +175,130 @@ def test_layout_depth_layers_never_occlude():
     assert z.max() / z.min() > 3.0
 
 
-def test_textures_match_patterns():
+@pytest.mark.parametrize("layout,prefix", [(patterns.LAB, "board"), (patterns.ROUTE, "route")],
+                         ids=["lab", "route"])
+def test_textures_match_patterns(layout: patterns.Layout, prefix: str):
     cv2 = pytest.importorskip("cv2")
     folder = scene_path().parent / "assets"
-    for k, b in enumerate(patterns.BOARDS):
-        img = cv2.imread(str(folder / f"board_{b.name}.png"))[:, :, ::-1]
+    for k, b in enumerate(layout.boards):
+        img = cv2.imread(str(folder / f"{prefix}_{b.name}.png"))[:, :, ::-1]
         t = img.shape[0] // b.rows
         assert img.shape[:2] == (b.rows * t, b.cols * t)
         centres = img[t // 2 :: t, t // 2 :: t] / 255.0
-        np.testing.assert_allclose(centres, patterns.PALETTE[patterns.square_colours(k)], atol=0.01)
+        np.testing.assert_allclose(centres, patterns.PALETTE[patterns.square_colours(k, layout)],
+                                   atol=0.01)
 
 
-def test_corner_codes_unique():
-    codes = patterns.corner_codes()
+@pytest.mark.parametrize("layout", [patterns.LAB, patterns.ROUTE], ids=["lab", "route"])
+def test_corner_codes_unique(layout: patterns.Layout):
+    codes = patterns.corner_codes(layout)
     assert len({tuple(c) for c in codes}) == len(codes)
-    for i in (0, 100, len(codes) - 1):
-        assert patterns.corner_of_code(tuple(codes[i])) == i
-    ids = patterns.corner_ids()
+    for i in range(len(codes)):
+        assert patterns.corner_of_code(tuple(codes[i]), layout) == i
+    n = len(patterns.PALETTE)
+    keys = ((codes[:, 0] * n + codes[:, 1]) * n + codes[:, 2]) * n + codes[:, 3]
+    np.testing.assert_array_equal(patterns.code_table(layout)[keys], np.arange(len(codes)))
+    assert np.count_nonzero(patterns.code_table(layout) >= 0) == len(codes)
+    ids = patterns.corner_ids(layout)
     dark = (ids.row + ids.col) % 2 == 0  # square (row, col) (bottom-right) is dark when even
     assert np.all((codes[:, 3] < len(patterns.DARK)) == dark)
+    grid, brc = patterns.grid_index(layout)
+    np.testing.assert_array_equal(grid[brc[:, 0], brc[:, 1] + 1, brc[:, 2] + 1], np.arange(len(brc)))
+
+
+def test_lab_layout_unchanged():
+    """The lab's corners and codes are those of the single-layout code (sha256 prefixes)."""
+    import hashlib
+
+    def digest(a: np.ndarray) -> str:
+        return hashlib.sha256(np.ascontiguousarray(a).tobytes()).hexdigest()[:16]
+
+    assert digest(patterns.pattern_corners()) == "b8f09dc4efce3947"
+    assert digest(patterns.corner_codes().astype(np.int64)) == "9f14b76d2591681f"
+    assert patterns.LAB.seed == 2011 and len(patterns.pattern_corners()) == 1047
+
+
+# --- the route room -----------------------------------------------------------------------------
+
+
+def _segment_distance(p: np.ndarray, a: np.ndarray, b: np.ndarray) -> float:
+    t = np.clip((p - a) @ (b - a) / ((b - a) @ (b - a)), 0.0, 1.0)
+    return float(np.linalg.norm(p - a - t * (b - a)))
+
+
+def test_route_layout():
+    """Wall bands wholly above the camera, low boards (frame included) wholly below it and at least
+    0.6 m from the loop; the loop is closed, at least 15 m long, inside the room; the corner count
+    stays well under the coding's capacity (1800)."""
+    wx, wz = patterns.ROUTE_ROOM
+    loop = [np.array(p) for p in patterns.route_loop()]
+    assert np.allclose(loop[0], loop[-1])
+    length = sum(np.linalg.norm(b - a) for a, b in zip(loop[:-1], loop[1:], strict=True))
+    assert length >= 15.0
+    corridor = patterns.route_corridor()
+    assert np.linalg.norm(np.subtract(corridor[1], corridor[0])) >= 5.0
+    assert len(patterns.pattern_corners(patterns.ROUTE)) <= 1300
+    for b in patterns.ROUTE.boards:
+        lo, hi = b.bottom, b.bottom + b.size[1]
+        w = 0.5 * b.size[0] + b.frame_margin
+        ends = [np.array(b.centre)[[0, 2]] + s * w * b.u[[0, 2]] for s in (-1.0, 1.0)]
+        for e in ends:  # inside the walls
+            assert abs(e[0]) < wx and abs(e[1]) < wz, b.name
+        if b.name.startswith("wall"):
+            assert lo > CAMERA_HEIGHT, b.name
+            continue
+        assert hi + b.frame_margin < CAMERA_HEIGHT, b.name
+        pts = [ends[0] + t * (ends[1] - ends[0]) for t in np.linspace(0.0, 1.0, 41)]
+        clearance = min(_segment_distance(p, a, c) for p in pts
+                        for a, c in zip(loop[:-1], loop[1:], strict=True))
+        assert clearance >= 0.6, (b.name, clearance)
+
+
+def _planes_seen(pose: Pose, min_per_board: int = 8) -> tuple[int, bool, dict[str, int]]:
+    """(corners on the boards with at least ``min_per_board`` visible corners, whether two of those
+    boards are distinct planes for F, per-board counts) at ``pose`` (margin 8 px).
+
+    Two boards are distinct planes when their yaws differ by more than 10 deg, or when they are
+    parallel and the camera's distances to them differ by more than 25 %."""
+    lay = patterns.ROUTE
+    vis = patterns.visible_corners(Camera(), pose, margin_px=8.0, layout=lay)
+    per = np.bincount(patterns.corner_ids(lay).board[vis], minlength=len(lay.boards))
+    use = [k for k in range(len(lay.boards)) if per[k] >= min_per_board]
+    o = np.array([pose.x, 0.0, pose.z])
+    distinct = False
+    for i in use:
+        for j in use:
+            a, b = lay.boards[i], lay.boards[j]
+            if j <= i:
+                continue
+            if abs(math.remainder(a.yaw - b.yaw, 2 * math.pi)) > math.radians(10.0):
+                distinct = True
+            da, db = (abs((o - np.array(q.centre)) @ q.normal) for q in (a, b))
+            distinct |= max(da, db) > 1.25 * min(da, db)
+    return int(per[use].sum()), distinct, {lay.boards[k].name: int(per[k]) for k in use}
+
+
+@pytest.mark.parametrize("direction", ["ccw", "cw"])
+def test_route_loop_well_seen(direction: str):
+    """Every pose every <= 0.25 m along the loop (heading along the tangent) and every 10 deg of
+    each corner turn sees >= 60 corners on boards with >= 8 corners each, two of them distinct
+    planes (``_planes_seen``); either way round."""
+    loop = patterns.route_loop()
+    poses = patterns.path_poses(loop if direction == "ccw" else loop[::-1], 0.25, 10.0)
+    assert len(poses) >= 16.0 / 0.25 + 4 * 8
+    for pose in poses:
+        n, distinct, per = _planes_seen(pose)
+        assert n >= 60 and distinct, (pose, n, per)
+
+
+def test_path_poses():
+    poses = patterns.path_poses([(0.0, 0.0), (0.0, 1.0), (-1.0, 1.0)], 0.25, 10.0)
+    assert [round(p.z, 3) for p in poses[:5]] == [0.0, 0.25, 0.5, 0.75, 1.0]
+    assert all(p.phi == 0.0 for p in poses[:5])
+    turn = [math.degrees(p.phi) for p in poses[4:13]]  # arrival heading, then every 10 deg
+    np.testing.assert_allclose(turn, np.arange(0.0, 90.0, 10.0), atol=1e-9)
+    assert all((p.x, p.z) == (0.0, 1.0) for p in poses[4:14])
+    last = poses[-1]
+    assert (last.x, last.z) == (-1.0, 1.0) and math.degrees(last.phi) == pytest.approx(90.0)
+    # heading 90 deg drives along (-sin phi, cos phi) = (-1, 0) (eq. 2)
+    assert poses[-2].x > last.x
