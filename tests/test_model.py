@@ -38,8 +38,9 @@ def test_model_folder_contract(folder: Path):
     assert (folder / "assets").is_dir()
 
 
-def test_p3dx_named_elements():
-    model = mujoco.MjModel.from_xml_path(str(MODELS / "p3dx" / "scene.xml"))
+@pytest.mark.parametrize("scene", ["scene.xml", "scene_route.xml"])
+def test_p3dx_named_elements(scene: str):
+    model = mujoco.MjModel.from_xml_path(str(MODELS / "p3dx" / scene))
     for cam in ("onboard", "overview"):
         assert model.camera(cam).id >= 0
     for name in ("left_wheel", "right_wheel"):
@@ -53,3 +54,17 @@ def test_p3dx_named_elements():
 def test_robot_alone_compiles():
     model = mujoco.MjModel.from_xml_path(str(MODELS / "p3dx" / "p3dx.xml"))
     assert model.nu == 2 and model.camera("onboard").id >= 0
+
+
+def test_route_robot_settles_on_the_loop():
+    """In the route room the robot placed on the loop settles, drives and stays warning-free."""
+    from epivs_mj.geometry import Camera, Pose
+    from epivs_mj.world import World
+
+    world = World(Camera(), scene="route")
+    world.set_pose(Pose(1.4, 0.0, 0.0))
+    world.set_command(0.5, 0.0)
+    world.step(1000)
+    p = world.camera_pose()
+    assert p.x == pytest.approx(1.4, abs=0.02) and 0.8 < p.z < 1.0
+    assert not world.warnings()

@@ -41,14 +41,18 @@ def _gone(worker) -> bool:
             and not any(Path("/dev/shm", s.name).exists() for s in worker._slots))
 
 
-def test_worker_images_are_the_plants_own_renders():
+@pytest.mark.parametrize("scene,poses", [
+    ("lab", (Pose(0.8, -2.5, 0.17), Pose(-0.3, -1.3, -0.1), Pose(0.0, 0.0, 0.0))),
+    ("route", (Pose(1.4, 0.0, 0.0), Pose(1.4, 2.6, 0.8))),
+])
+def test_worker_images_are_the_plants_own_renders(scene, poses):
     from epivs_mj.plant_mujoco import MujocoPlant
 
     cam = scenario.load(LAB).camera.camera
-    plant = MujocoPlant(cam)
-    w = render_worker.RenderWorker(cam)
+    plant = MujocoPlant(cam, scene=scene)
+    w = render_worker.RenderWorker(cam, scene)
     try:
-        for pose in (Pose(0.8, -2.5, 0.17), Pose(-0.3, -1.3, -0.1), Pose(0.0, 0.0, 0.0)):
+        for pose in poses:
             plant.reset(pose)
             plant.set_command(0.3, 0.2)
             plant.step(37)

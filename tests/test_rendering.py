@@ -139,3 +139,77 @@ def test_backend_error_is_named():
     from epivs_mj.rendering import RenderBackendError
 
     assert issubclass(RenderBackendError, RuntimeError)
+
+
+# --- the route room (models/p3dx/scene_route.xml) ------------------------------------------------
+
+
+@pytest.fixture(scope="module")
+def route_shot():
+    """``shot(pose)``: identified corners of a rendered 640x480 onboard frame of the route room,
+    (ids (N,), detected centre-relative px (N, 2), projected truth (N, 2))."""
+    from epivs_mj.rendering import Renderer
+    from epivs_mj.vision import VisionParams, centred, detect_identified
+    from epivs_mj.world import World
+
+    cam = Camera()
+    world = World(cam, scene="route")
+    renderer = Renderer(world.model)
+    prm = VisionParams(layout="route")
+    truth = patterns.pattern_corners(patterns.ROUTE)
+
+    def shot(pose: Pose) -> tuple[np.ndarray, np.ndarray, np.ndarray]:
+        world.set_pose(pose)
+        det = detect_identified(renderer.render(world.data, "onboard"), prm)
+        ids = np.array(sorted(det), dtype=int)
+        pts = centred(np.array([det[i] for i in ids]).reshape(-1, 2), cam.width, cam.height)
+        uv, _ = cam.project(pose, truth[ids])
+        return ids, pts, uv
+
+    yield shot
+    renderer.close()
+
+
+@pytest.mark.parametrize("pose", [Pose(1.4, 0.0, 0.0), Pose(1.4, 2.6, math.radians(20.0)),
+                                  Pose(1.4, 2.6, math.radians(50.0)), Pose(0.0, 2.6, math.pi / 2),
+                                  Pose(-1.4, -2.6, math.radians(200.0))],
+                         ids=["straight", "corner20", "corner50", "short", "corner200"])
+def test_route_rendered_corners_identified(render_backend: str, route_shot, pose: Pose):
+    """Along the loop (mid long straight, in two corner turns, mid short straight) the route codes
+    identify >= 50 corners of a rendered frame, every one within 1 px of its projected truth."""
+    ids, pts, uv = route_shot(pose)
+    assert len(ids) >= 50
+    err = np.linalg.norm(pts - uv, axis=1)
+    assert err.max() < 1.0, err.max()
+
+
+def test_route_rendered_grazing_views(render_backend: str, route_shot):
+    """From the start of the long straight (7 m from the far wall) the side wall and a low board
+    are seen at grazing angles: their few-px-wide squares bias some sub-pixel corners by 1-2 px,
+    but every identity is right (well under half a square) and nearly all within 1 px."""
+    ids, pts, uv = route_shot(Pose(1.4, -2.6, 0.0))
+    err = np.linalg.norm(pts - uv, axis=1)
+    assert len(ids) >= 200
+    assert err.max() < 3.0 and np.mean(err < 1.0) > 0.95, (err.max(), np.mean(err < 1.0))
+
+
+@pytest.mark.parametrize("a,b,tol", [
+    (Pose(1.4, 0.0, 0.0), Pose(1.4, 1.0, 0.0), 2.0),  # along the long straight
+    (Pose(0.5, -2.6, -math.pi / 2), Pose(-0.5, -2.6, -math.pi / 2), 3.0),  # short straight, cw
+    (Pose(1.4, 1.6, 0.0), Pose(1.4, 2.6, math.radians(20.0)), 3.0),  # into the corner turn
+], ids=["long", "short", "turn"])
+def test_route_pair_epipoles(render_backend: str, route_shot, a: Pose, b: Pose, tol: float):
+    """Two frames 1 m apart along the loop: the 8-point epipoles of the identified matches are
+    within ``tol`` px of the analytic ones (eqs. 3-5)."""
+    from epivs_mj.fundamental import pair_epipoles
+    from epivs_mj.geometry import epipole
+
+    ia, pa, _ = route_shot(a)
+    ib, pb, _ = route_shot(b)
+    _, xa, xb = np.intersect1d(ia, ib, return_indices=True)
+    assert len(xa) >= 50
+    est = pair_epipoles(pa[xa], pb[xb])
+    assert est.valid, est.reason
+    alpha = Camera().alpha
+    assert est.e_ab == pytest.approx(epipole(a, b, alpha), abs=tol)
+    assert est.e_ba == pytest.approx(epipole(b, a, alpha), abs=tol)

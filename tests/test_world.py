@@ -302,3 +302,18 @@ def test_path_poses():
     assert (last.x, last.z) == (-1.0, 1.0) and math.degrees(last.phi) == pytest.approx(90.0)
     # heading 90 deg drives along (-sin phi, cos phi) = (-1, 0) (eq. 2)
     assert poses[-2].x > last.x
+
+
+def test_scenario_scene_reaches_every_part():
+    """A scenario's ``scene`` picks the plant's world, the vision's codes and the points cloud."""
+    from epivs_mj import loop, rendered, scenario
+
+    for scene, lay in (("lab", patterns.LAB), ("route", patterns.ROUTE)):
+        scn = scenario.from_dict({"scene": scene, "plant": "mujoco", "sensing": "points"})
+        assert rendered.params_of(scn).layout == scene
+        np.testing.assert_array_equal(loop.point_cloud(scn), patterns.pattern_corners(lay))
+        plant = loop.make_plant(scn)
+        assert plant.scene == scene
+        names = {plant.world.model.geom(i).name for i in range(plant.world.model.ngeom)}
+        assert {f"pattern_{b.name}" for b in lay.boards} <= names
+        plant.close()
