@@ -1,7 +1,8 @@
 """Square patterns of the MuJoCo scene and the point cloud of the ideal simulation. Pure numpy.
 
 This module is the single source of truth for the pattern layout: ``models/p3dx/scene.xml`` places
-its boards where ``BOARDS`` says (a test checks), and ``models/p3dx/assets/make_textures.py``
+its boards where ``BOARDS`` (``LAB.boards``) says, ``scene_route.xml`` where ``ROUTE.boards``
+says (tests check), and ``models/p3dx/assets/make_textures.py``
 paints the textures from ``square_colours``.
 
 Frames. Everything here is in the paper's 3D target frame (see ``geometry``): x lateral, y DOWN,
@@ -38,6 +39,13 @@ DARK + LIGHT, so indices 0-4 dark, 5-10 light) of its neighbouring squares (top-
 bottom-left, bottom-right) as seen from the front. The colours are chosen (seeded local search)
 so that every code is unique over ALL boards: ``corner_of_code`` maps a code back to its corner.
 Rows count downward from the top edge, columns rightward as seen from the front.
+
+Layouts. A world's boards and coding seed form a ``Layout`` (frozen, hashable); every derived
+table is cached per layout and every function here takes an optional ``layout`` (default
+``LAB``, the layout above, whose boards, seed and colour grids are those of the single-layout
+code). ``ROUTE`` is the route room of ``models/p3dx/scene_route.xml`` (``route_loop``,
+``route_corridor``; see ``models/p3dx/README.md``); ``layout(name)`` maps a scenario's
+``scene`` to its layout. Codes are unique within a layout, not across layouts.
 """
 
 from __future__ import annotations
