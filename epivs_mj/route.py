@@ -15,29 +15,31 @@ p2 = (1 + zoom23) p3 + (shift23, v) of their matched points (``measures.zoom_shi
 negative behind the key and zero at it; shift23 is about alpha times the heading difference, plus
 the parallax of a lateral offset.
 
-* *Turn*: while |atan(shift23 / alpha)| > ``route.turn_deg``, the robot turns on the spot,
-  w = -``k_heading`` atan(shift23 / alpha), down to half of it.
+* *Step 1* of the law (eqs. 12-18, T = ``route.segment_T_s``, the belief d23_m = d12_m =
+  ``route.key_spacing_m``) puts the robot on the key's optical axis facing it; skipped when it
+  already lies within ``route.axis_deg`` of that axis facing the key within as much.
+* *Turn*: a key from the same place (no parallax between I1 and the key: a turn on the spot of
+  the teach) or turned more than ``route.turn_deg`` from the current view after step 1: the
+  robot turns on the spot, w = -``k_heading`` atan(shift23 / alpha), down to half of it.
 * *Approach*: v = ``approach_mps`` sat(-zoom23 / ``approach_scale``); w = -``k_heading``
-  atan(e23 / alpha), toward the key's position, while the key is far (zoom23 < -``NEAR_ZOOM``)
-  with ``route.steer = "epipole"``; else as in the turn, toward the key's view (near a key its
-  position and its view can point apart: keys 30 deg apart at a turn stand a few cm apart).
-* A key but the last is *reached*, and the robot moves on to the next without stopping, once
-  zoom23 > -``route.switch_scale`` (about that fraction of the scene's depth before the key, or
-  past it), or once the current image and the key have no parallax (``Reading.no_parallax23``:
-  a homography explains the pair; the robot stands where the key was taken and a turn is left,
-  which the turn does before it moves on).
+  atan(e23 / alpha) toward the key's position while the key is far (zoom23 < -``NEAR_ZOOM``,
+  ``route.steer = "epipole"``), else toward its view as in the turn.
+* A key but the last is *reached*, and the robot moves on to the next without stopping, once the
+  approach runs and zoom23 > -``route.switch_scale`` (about that fraction of the scene's depth
+  before the key, or past it), or the current image and the key have no parallax
+  (``Reading.no_parallax23``: a homography explains the pair; the robot stands where the key was
+  taken).
 * The last key stops once |zoom23| < ``route.stop_scale`` and |atan(shift23 / alpha)| <
-  ``route.stop_deg`` for ``controller.stop_periods`` periods. With ``route.final = "law"`` the
-  last key gets the paper's whole law instead (steps 1 and 2, eqs. 12-22, and its stop, with the
-  belief d23_m = d12_m = ``route.key_spacing_m``) when the segment's I1 is off the key's axis
-  (|e31| >= ``controller.aligned_tol_px``).
+  ``route.stop_deg`` for ``controller.stop_periods`` periods. With ``route.final = "law"`` it gets
+  the paper's whole law instead (steps 1 and 2, eqs. 12-22, and its stop) when the segment's I1
+  is off the key's axis (|e31| >= ``controller.aligned_tol_px``).
 
-Why not the three-view law for every key: consecutive keys of a straight lie on each other's
-optical axis, where e12 = e13 all along (depth unobservable, the aligned start of the design
-notes) and the epipoles of the forward pair are ill-conditioned (rotation and lateral translation
-look alike through a 56 deg lens: with 0.5 px of corner noise the epipoles of a 1 m forward pair
-in the route room are hundreds of px off). The scale and the shift of the whole image are
-averages over every matched corner and stay well defined there.
+Routes take the planar-motion epipoles (``vision.estimator = "auto"``, ``epivs_mj.planar``): the
+8-point F of a forward pair through a 56 deg lens confuses a turn with a sideways step, and with
+0.5 px of corner noise its epipoles are hundreds of px off along a straight of the route room.
+The law's step 2 does not serve the keys of a straight: consecutive keys lie on each other's
+optical axis, where e12 = e13 all along and depth is not observable from the epipoles (the aligned
+start of the design notes); the image zoom, an average over every matched corner, measures it.
 
 A key whose image cannot be matched with the current view ends the run with
 ``stop_reason = "lost_key"`` and the key's index in the message.
@@ -349,7 +351,8 @@ class RouteLaw:
     def __init__(self, gains: Gains, spec):
         self.spec = spec
         self.gains = replace(gains, d23_m=spec.key_spacing_m, d12_m=spec.key_spacing_m)
-        self.smc = EpipolarSMC(self.gains)
+        self.seg_gains = replace(self.gains, T_s=spec.segment_T_s)
+        self.smc = EpipolarSMC(self.seg_gains)
         self.phase = "approach"
         self.last = False
         self.reached = False
@@ -361,13 +364,22 @@ class RouteLaw:
         """Start a segment at time ``t`` toward a key (``last``: the route's last key)."""
         g = self.gains
         self.last, self.reached, self._t0, self._still = last, False, t, 0
-        law = (last and self.spec.final == "law" and math.isfinite(e31)
-               and abs(e31) >= g.aligned_tol_px and not first.no_parallax23)
-        if law:
+        if not (math.isfinite(e13) and math.isfinite(e31)) or first.no_parallax23:
+            self.phase = "turn"  # the key was taken where the robot stands: a turn is left
+            return
+        if last and self.spec.final == "law" and abs(e31) >= g.aligned_tol_px:
             self.smc = EpipolarSMC(g)
             self.smc.reset(e13, e31, first.e23, first.e32)
-        self.phase = "law" if law else ("turn" if abs(self._angle(first)) > self.spec.turn_deg
-                                        else "approach")
+            self.phase = "law"
+            return
+        on_axis = all(math.isfinite(e) and abs(math.degrees(math.atan(e / g.alpha_e)))
+                      <= self.spec.axis_deg for e in (first.e23, first.e32))
+        if on_axis:
+            self.phase = self._after_step1(first)
+        else:
+            self.smc = EpipolarSMC(self.seg_gains)
+            self.smc.reset(e13, e31, first.e23, first.e32, check=False)
+            self.phase = "step1"
 
     def reset(self, e13: float, e31: float, first: Reading) -> None:
         """``laws.Law.reset``: a one-key route from time 0."""
@@ -378,6 +390,9 @@ class RouteLaw:
         return math.degrees(math.atan(r.shift23 / self.gains.alpha_e)) if math.isfinite(
             r.shift23) else 0.0
 
+    def _after_step1(self, r: Reading) -> str:
+        return "turn" if abs(self._angle(r)) > self.spec.turn_deg else "approach"
+
     def _hold(self) -> Command:
         self._cmd = self._cmd._replace(v=self._cmd.v * self.gains.hold_decay,
                                        w=self._cmd.w * self.gains.hold_decay, mode="hold")
@@ -386,16 +401,26 @@ class RouteLaw:
     def __call__(self, t: float, r: Reading) -> Command:
         if self.phase == "law":
             return self.smc(t - self._t0, measured(r))
+        if self.phase == "step1":
+            if not (math.isfinite(r.e23) and math.isfinite(r.e32)):
+                if r.no_parallax23 and not self.last:
+                    self.reached = True  # at the key's position
+                return self._hold()
+            cmd = self.smc(t - self._t0, measured(r))
+            if self.smc.step == 1:
+                self._cmd = cmd
+                return cmd
+            self.phase = self._after_step1(r)  # step 1 done (T, or I2-I3 without parallax)
         sp, g = self.spec, self.gains
         if not (math.isfinite(r.zoom23) and math.isfinite(r.shift23)):
             return self._hold()
         angle = self._angle(r)
         w = -sp.k_heading * math.radians(angle)
+        if self.phase == "turn" and abs(angle) <= 0.5 * sp.turn_deg:
+            self.phase = "approach"
         if (self.phase == "approach" and sp.steer == "epipole" and math.isfinite(r.e23)
                 and r.zoom23 < -NEAR_ZOOM):
             w = -sp.k_heading * math.atan(r.e23 / g.alpha_e)
-        if self.phase == "turn" and abs(angle) <= 0.5 * sp.turn_deg:
-            self.phase = "approach"
         if self.last:
             done = abs(r.zoom23) < sp.stop_scale and abs(angle) < sp.stop_deg
             self._still = self._still + 1 if done else 0
