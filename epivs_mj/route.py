@@ -18,9 +18,11 @@ the parallax of a lateral offset.
 * *Step 1* of the law (eqs. 12-18, T = ``route.segment_T_s``, the belief d23_m = d12_m =
   ``route.key_spacing_m``) puts the robot on the key's optical axis facing it; skipped when it
   already lies within ``route.axis_deg`` of that axis facing the key within as much.
-* *Turn*: a key from the same place (no parallax between I1 and the key: a turn on the spot of
-  the teach) or turned more than ``route.turn_deg`` from the current view after step 1: the
-  robot turns on the spot, w = -``k_heading`` atan(shift23 / alpha), down to half of it.
+* *Turn*: the key's view turned more than ``route.turn_deg`` from the current one after step 1:
+  the robot turns on the spot, w = -``k_heading`` atan(shift23 / alpha), down to half of it. A
+  key taken where the robot stands (no parallax between the current image and the key: a turn on
+  the spot of the teach, or the end of step 1 at the key's position) turns all the way, to
+  within ``AT_KEY_DEG``.
 * *Approach*: v = ``approach_mps`` sat(-zoom23 / ``approach_scale``); w = -``k_heading``
   atan(e23 / alpha) toward the key's position while the key is far (zoom23 < -``NEAR_ZOOM``,
   ``route.steer = "epipole"``), else toward its view as in the turn.
@@ -64,6 +66,10 @@ from .sensing import Reading
 #: The approach steers toward a key's position (``route.steer = "epipole"``) while zoom23 is
 #: below minus this (the key about a tenth of the scene's depth away, or farther).
 NEAR_ZOOM = 0.1
+
+#: A key taken where the robot stands (no parallax) is reached once the turn to its view is within
+#: this (deg).
+AT_KEY_DEG = 1.0
 
 #: Pure pursuit of the teach: look-ahead distance (m) and the tolerance of the path's end (m).
 LOOKAHEAD_M = 0.4
@@ -365,7 +371,7 @@ class RouteLaw:
         g = self.gains
         self.last, self.reached, self._t0, self._still = last, False, t, 0
         if not (math.isfinite(e13) and math.isfinite(e31)) or first.no_parallax23:
-            self.phase = "turn"  # the key was taken where the robot stands: a turn is left
+            self.phase = "at_key"  # the key was taken where the robot stands: a turn is left
             return
         if last and self.spec.final == "law" and abs(e31) >= g.aligned_tol_px:
             self.smc = EpipolarSMC(g)
@@ -403,20 +409,32 @@ class RouteLaw:
             return self.smc(t - self._t0, measured(r))
         if self.phase == "step1":
             if not (math.isfinite(r.e23) and math.isfinite(r.e32)):
-                if r.no_parallax23 and not self.last:
-                    self.reached = True  # at the key's position
-                return self._hold()
-            cmd = self.smc(t - self._t0, measured(r))
-            if self.smc.step == 1:
-                self._cmd = cmd
-                return cmd
-            self.phase = self._after_step1(r)  # step 1 done (T, or I2-I3 without parallax)
+                if not r.no_parallax23:
+                    return self._hold()
+                self.phase = "at_key"  # at the key's position: the turn is left
+            else:
+                cmd = self.smc(t - self._t0, measured(r))
+                if self.smc.step == 1:
+                    self._cmd = cmd
+                    return cmd
+                self.phase = self._after_step1(r)  # step 1 done (T, or I2-I3 without parallax)
         sp, g = self.spec, self.gains
         if not (math.isfinite(r.zoom23) and math.isfinite(r.shift23)):
             return self._hold()
         angle = self._angle(r)
         w = -sp.k_heading * math.radians(angle)
         if self.phase == "turn" and abs(angle) <= 0.5 * sp.turn_deg:
+            self.phase = "approach"
+        if self.phase == "approach" and r.no_parallax23 and not self.last:
+            self.phase = "at_key"  # where the key was taken: only its turn is left
+        if self.phase == "at_key":  # turn on the spot all the way to the key's view
+            if abs(angle) > AT_KEY_DEG:
+                self._cmd = Command(0.0, max(-g.w_max, min(g.w_max, w)), 0.0, w, 2, "turn", 0.0, 0.0)
+                return self._cmd
+            if not self.last:
+                self.reached = True
+                self._cmd = Command(0.0, 0.0, 0.0, 0.0, 2, "turn", 0.0, 0.0)
+                return self._cmd
             self.phase = "approach"
         if (self.phase == "approach" and sp.steer == "epipole" and math.isfinite(r.e23)
                 and r.zoom23 < -NEAR_ZOOM):
@@ -426,7 +444,7 @@ class RouteLaw:
             self._still = self._still + 1 if done else 0
             if self._still >= g.stop_periods:
                 return Command(0.0, 0.0, 0.0, 0.0, 2, "stop", 0.0, 0.0, stop=True)
-        elif self.phase == "approach" and (r.zoom23 > -sp.switch_scale or r.no_parallax23):
+        elif self.phase == "approach" and r.zoom23 > -sp.switch_scale:
             self.reached = True
         v = 0.0 if self.phase == "turn" else sp.approach_mps * max(
             -1.0, min(1.0, -r.zoom23 / sp.approach_scale))

@@ -76,6 +76,9 @@ class CameraSpec:
 # --- the baseline laws' gains (``controller.law``; one sub-table of [controller] each) ---------
 
 
+#: Longest taught path (m): a teach drives it, so its time stays bounded.
+MAX_ROUTE_M = 500.0
+
 #: The worlds ``scene`` picks from (``world.scene_path``).
 SCENES = ("lab", "route")
 
@@ -236,7 +239,7 @@ class RouteSpec:
     key_spacing_m: float = _f(1.0, "teach: a key image every this much path (m); also the law's "
                               "belief of the distance to a key (d23_m, d12_m) with final = law",
                               ge=0.1, le=100.0)
-    key_turn_deg: float = _f(30.0, "teach: and a key wherever the heading has turned this much since "
+    key_turn_deg: float = _f(20.0, "teach: and a key wherever the heading has turned this much since "
                              "the last key (deg)", gt=0.0, le=180.0)
     teach_speed_mps: float = _f(0.3, "teach: the speed the robot drives the path at (m/s)", gt=0.0,
                                 le=1.2)
@@ -556,6 +559,12 @@ def _check_route(scn: Scenario, where: str) -> None:
         if sum(legs) < r.key_spacing_m:
             raise ScenarioError(f"{where}: route.waypoints: the path ({sum(legs):.2f} m) is shorter "
                                 f"than route.key_spacing_m = {r.key_spacing_m:g}")
+        if sum(legs) > MAX_ROUTE_M:
+            raise ScenarioError(f"{where}: route.waypoints: the path ({sum(legs):.6g} m) is longer "
+                                f"than {MAX_ROUTE_M:g} m")
+    if r.keys_dir and not (Path(r.keys_dir) / "keys.json").is_file():
+        raise ScenarioError(f"{where}: route.keys_dir: {shown(r.keys_dir)} holds no keys.json "
+                            "(write one with `epivs-mj teach`)")
     if scn.faults.hidden_key >= 0 and scn.sensing != "rendered":
         raise ScenarioError(f"{where}: faults.hidden_key: hiding a key's view needs sensing = "
                             "'rendered' (the ideal sensings take no key image)")

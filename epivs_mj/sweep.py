@@ -79,11 +79,15 @@ from .scenario import Scenario, ScenarioError, check_runnable, dumps, from_dict,
 START_COLUMNS = ("seed", "start.x", "start.z", "start.phi_deg")
 RESULT_COLUMNS = ("converged", "stop_reason", "position_m", "heading_deg", "sim_time_s",
                   "wall_time_s", "run_dir", "law", "path_length_m", "path_ratio", "reverse_m",
-                  "min_target_matches", "max_abs_v", "max_abs_w", "goal_reached", "message")
+                  "min_target_matches", "max_abs_v", "max_abs_w", "route.keys_reached",
+                  "route.keys_total", "route.max_deviation_m", "goal_reached", "message")
 
 #: results.csv columns copied from metrics.json as they are (``loop._Stats.metrics``).
 METRIC_COLUMNS = ("law", "path_length_m", "path_ratio", "reverse_m", "min_target_matches",
                   "max_abs_v", "max_abs_w")
+
+#: results.csv columns of a route run (``route.*`` of metrics.json; empty for other runs).
+ROUTE_COLUMNS = ("keys_reached", "keys_total", "max_deviation_m")
 
 _TOP_KEYS = ("base", "name", "description", "repeats", "grid", "random", "starts", "sets")
 _RANDOM_KEYS = ("n", "seed", "x", "min_abs_x", "z", "heading_off_deg")
@@ -384,7 +388,8 @@ def _row_from_metrics(job: Job, m: dict) -> dict[str, Any]:
                 position_m=fe.get("position_m"), heading_deg=fe.get("heading_deg"),
                 sim_time_s=m.get("sim_time_s"), wall_time_s=m.get("wall_time_s"),
                 goal_reached=m.get("goal_reached"), message=m.get("message", ""),
-                **{k: m.get(k) for k in METRIC_COLUMNS})
+                **{k: m.get(k) for k in METRIC_COLUMNS},
+                **{f"route.{k}": (m.get("route") or {}).get(k) for k in ROUTE_COLUMNS})
 
 
 def error_row(job: Job, message: str, wall: float = 0.0) -> dict[str, Any]:
