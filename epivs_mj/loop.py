@@ -219,7 +219,8 @@ class Run:
         stats.e13, stats.e31 = e13, e31
         reading = sensing.measure(start)
         if route is not None:
-            ctrl.begin(0.0, e13, e31, reading, last=len(route.keys) == 1)
+            ctrl.begin(0.0, e13, e31, reading, last=len(route.keys) == 1,
+                       odometry_m=route.keys[0].odometry_m)
         else:
             ctrl.reset(e13, e31, reading)
         retreats = getattr(ctrl, "retreats", False)
@@ -255,7 +256,8 @@ class Run:
                 target = stats.target = route.keys[key].pose
                 stats.key = key
                 e13, e31, reading = sensing.retarget(route.keys[key])  # may end it: lost_key
-                ctrl.begin(t, e13, e31, reading, last=key == len(route.keys) - 1)
+                ctrl.begin(t, e13, e31, reading, last=key == len(route.keys) - 1,
+                           odometry_m=route.keys[key].odometry_m)
                 cmd = ctrl(t, reading)
                 start_dist = max(math.hypot(plant.pose().x - target.x, plant.pose().z - target.z),
                                  scn.route.key_spacing_m)

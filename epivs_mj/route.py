@@ -15,9 +15,11 @@ p2 = (1 + zoom23) p3 + (shift23, v) of their matched points (``measures.zoom_shi
 negative behind the key and zero at it; shift23 is about alpha times the heading difference, plus
 the parallax of a lateral offset.
 
-* *Step 1* of the law (eqs. 12-18, T = ``route.segment_T_s``, the belief d23_m = d12_m =
-  ``route.key_spacing_m``) puts the robot on the key's optical axis facing it; skipped when it
-  already lies within ``route.axis_deg`` of that axis facing the key within as much.
+* *Step 1* of the law (eqs. 12-18, T = ``route.segment_T_s``, the belief d23_m = d12_m = the
+  teach's odometry to the key, else ``route.key_spacing_m``) puts the robot on the key's optical
+  axis facing it; skipped when it already lies within ``route.axis_deg`` of that axis facing the
+  key within as much, or when the teach drove less than ``route.step1_min_m`` to the key (the keys
+  of a turn, a few cm apart, where the epipoles of so short a baseline jump about).
 * *Turn*: the key's view turned more than ``route.turn_deg`` from the current one after step 1:
   the robot turns on the spot, w = -``k_heading`` atan(shift23 / alpha), down to half of it. A
   key taken where the robot stands (no parallax between the current image and the key: a turn on
@@ -30,7 +32,8 @@ the parallax of a lateral offset.
   approach runs and zoom23 > -``route.switch_scale`` (about that fraction of the scene's depth
   before the key, or past it), or the current image and the key have no parallax
   (``Reading.no_parallax23``: a homography explains the pair; the robot stands where the key was
-  taken).
+  taken), and its view is turned to the key's within ``AT_KEY_DEG`` (else it turns there first,
+  on the spot: the next key's view then overlaps the current one as it did in the teach).
 * The last key stops once |zoom23| < ``route.stop_scale`` and |atan(shift23 / alpha)| <
   ``route.stop_deg`` for ``controller.stop_periods`` periods. With ``route.final = "law"`` it gets
   the paper's whole law instead (steps 1 and 2, eqs. 12-22, and its stop) when the segment's I1
@@ -57,7 +60,7 @@ from typing import NamedTuple
 
 import numpy as np
 
-from .controller import Command, EpipolarSMC, Gains
+from .controller import D_MIN, Command, EpipolarSMC, Gains
 from .geometry import Pose
 from .laws.becerra2011 import measured
 from .measures import Needs
@@ -65,7 +68,7 @@ from .sensing import Reading
 
 #: The approach steers toward a key's position (``route.steer = "epipole"``) while zoom23 is
 #: below minus this (the key about a tenth of the scene's depth away, or farther).
-NEAR_ZOOM = 0.1
+NEAR_ZOOM = 0.04
 
 #: A key taken where the robot stands (no parallax) is reached once the turn to its view is within
 #: this (deg).
@@ -77,12 +80,14 @@ END_TOL_M = 0.02
 
 
 class Key(NamedTuple):
-    """One key of a route: its index, true pose (scene frame) and image (RGB, or None)."""
+    """One key of a route: its index, true pose (scene frame), image (RGB, or None), and the
+    path the teach drove to it from the key before (or the start), as its odometry measured it."""
 
     index: int
     pose: Pose
     image: np.ndarray | None = None
     file: str = ""
+    odometry_m: float = math.nan
 
 
 class Route(NamedTuple):
@@ -194,9 +199,9 @@ def teach(scn, images: bool, out: Path | None = None) -> Route:
         budget = round((drive.s[-1] / r.teach_speed_mps * 3.0 + 60.0) / (period * dt))
         turn = math.radians(r.key_turn_deg)
 
-        def take(pose: Pose) -> None:
+        def take(pose: Pose, driven: float) -> None:
             img = plant.render("onboard") if images else None
-            keys.append(Key(len(keys), pose, img))
+            keys.append(Key(len(keys), pose, img, odometry_m=driven))
 
         for _ in range(budget):
             v, w, done = drive(plant.pose())
@@ -208,17 +213,18 @@ def teach(scn, images: bool, out: Path | None = None) -> Route:
             if done:
                 break
             if since >= r.key_spacing_m or abs(_wrap(pose.phi - last.phi)) >= turn:
-                take(pose)
+                take(pose, since)
                 last, since = pose, 0.0
         else:
             raise RuntimeError(f"teach: the robot did not reach the path's end in {budget} periods")
         plant.set_command(0.0, 0.0)
         plant.step(round(1.0 / dt))  # come to rest
         end = plant.pose()
+        since += math.hypot(end.x - path[-1].x, end.z - path[-1].z)
         path.append(end)
         if keys and math.hypot(end.x - keys[-1].pose.x, end.z - keys[-1].pose.z) < 0.3 * r.key_spacing_m:
-            keys.pop()  # the end replaces a key just before it
-        take(end)
+            since += keys.pop().odometry_m  # the end replaces a key just before it
+        take(end, since)
     finally:
         plant.close()
     route = Route(start, tuple(keys), np.array([tuple(p) for p in path]))
@@ -228,7 +234,7 @@ def teach(scn, images: bool, out: Path | None = None) -> Route:
 
 
 def _pose_dict(p: Pose) -> dict:
-    return {"x_m": p.x, "z_m": p.z, "phi_deg": math.degrees(p.phi)}
+    return {"x_m": p.x, "z_m": p.z, "phi_deg": math.degrees(_wrap(p.phi))}
 
 
 def _pose_of(d: dict) -> Pose:
@@ -250,7 +256,8 @@ def write(route: Route, folder: Path, scn=None) -> Path:
             name = f"key_{k.index:03d}.png"
             if not cv2.imwrite(str(folder / name), cv2.cvtColor(k.image, cv2.COLOR_RGB2BGR)):
                 raise OSError(f"cannot write {folder / name}")
-        entries.append({"index": k.index, "image": name, **_pose_dict(k.pose)})
+        entries.append({"index": k.index, "image": name, **_pose_dict(k.pose),
+                        "odometry_m": k.odometry_m})
     doc = {"start": _pose_dict(route.start), "keys": entries,
            "path": [[float(p[0]), float(p[1])] for p in route.path]}
     if scn is not None:
@@ -285,7 +292,9 @@ def load(folder: str | Path, images: bool) -> Route:
                 if bgr is None:
                     raise RouteError(f"{folder / e['image']}: missing or not an image")
                 img = cv2.cvtColor(bgr, cv2.COLOR_BGR2RGB)
-            keys.append(Key(int(e.get("index", i)), _pose_of(e), img, e.get("image", "")))
+            odo = e.get("odometry_m")
+            keys.append(Key(int(e.get("index", i)), _pose_of(e), img, e.get("image", ""),
+                            float(odo) if odo is not None else math.nan))
         path = np.array([[p[0], p[1], 0.0] for p in doc.get("path", [])]).reshape(-1, 3)
         start = _pose_of(doc["start"])
     except FileNotFoundError:
@@ -366,8 +375,15 @@ class RouteLaw:
         self._still = 0
         self._cmd = Command(0.0, 0.0, 0.0, 0.0, 2, "hold", 0.0, 0.0)
 
-    def begin(self, t: float, e13: float, e31: float, first: Reading, last: bool) -> None:
-        """Start a segment at time ``t`` toward a key (``last``: the route's last key)."""
+    def begin(self, t: float, e13: float, e31: float, first: Reading, last: bool,
+              odometry_m: float = math.nan) -> None:
+        """Start a segment at time ``t`` toward a key (``last``: the route's last key;
+        ``odometry_m``: how far the teach drove to it from the key before)."""
+        sp = self.spec
+        known = math.isfinite(odometry_m) and odometry_m > 0.0
+        d = max(odometry_m, D_MIN) if known else sp.key_spacing_m
+        self.gains = replace(self.gains, d23_m=d, d12_m=d)
+        self.seg_gains = replace(self.seg_gains, d23_m=d, d12_m=d)
         g = self.gains
         self.last, self.reached, self._t0, self._still = last, False, t, 0
         if not (math.isfinite(e13) and math.isfinite(e31)) or first.no_parallax23:
@@ -380,7 +396,8 @@ class RouteLaw:
             return
         on_axis = all(math.isfinite(e) and abs(math.degrees(math.atan(e / g.alpha_e)))
                       <= self.spec.axis_deg for e in (first.e23, first.e32))
-        if on_axis:
+        near = known and odometry_m < sp.step1_min_m  # a key of a turn: the epipoles of so short
+        if on_axis or near:  # a baseline jump about, and the turn and the approach serve
             self.phase = self._after_step1(first)
         else:
             self.smc = EpipolarSMC(self.seg_gains)
@@ -445,7 +462,11 @@ class RouteLaw:
             if self._still >= g.stop_periods:
                 return Command(0.0, 0.0, 0.0, 0.0, 2, "stop", 0.0, 0.0, stop=True)
         elif self.phase == "approach" and r.zoom23 > -sp.switch_scale:
-            self.reached = True
+            if abs(angle) <= AT_KEY_DEG:
+                self.reached = True
+            else:  # at the key's depth: turn to its view, so the next key's view overlaps as taught
+                self.phase = "at_key"
+                return self(t, r)
         v = 0.0 if self.phase == "turn" else sp.approach_mps * max(
             -1.0, min(1.0, -r.zoom23 / sp.approach_scale))
         cmd = Command(max(-g.v_max, min(g.v_max, v)), max(-g.w_max, min(g.w_max, w)), v, w, 2,

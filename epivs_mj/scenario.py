@@ -248,6 +248,8 @@ class RouteSpec:
     axis_deg: float = _f(5.0, "a segment skips step 1 when the robot already lies within this of "
                          "the key's optical axis and faces the key within this, |atan(e32 / alpha)| "
                          "and |atan(e23 / alpha)| (deg)", ge=0.0, le=45.0)
+    step1_min_m: float = _f(0.5, "a segment skips step 1 when the teach drove less than this to "
+                            "its key (m; the keys of a turn on the spot)", ge=0.0, le=100.0)
     turn_deg: float = _f(10.0, "a segment first turns on the spot while the key's view is turned "
                          "more than this from the current one, |atan(shift23 / alpha)| (deg), "
                          "down to half of it", gt=0.0, le=90.0)
@@ -562,9 +564,16 @@ def _check_route(scn: Scenario, where: str) -> None:
         if sum(legs) > MAX_ROUTE_M:
             raise ScenarioError(f"{where}: route.waypoints: the path ({sum(legs):.6g} m) is longer "
                                 f"than {MAX_ROUTE_M:g} m")
-    if r.keys_dir and not (Path(r.keys_dir) / "keys.json").is_file():
-        raise ScenarioError(f"{where}: route.keys_dir: {shown(r.keys_dir)} holds no keys.json "
-                            "(write one with `epivs-mj teach`)")
+    if r.keys_dir:
+        if not (Path(r.keys_dir) / "keys.json").is_file():
+            raise ScenarioError(f"{where}: route.keys_dir: {shown(r.keys_dir)} holds no keys.json "
+                                "(write one with `epivs-mj teach`)")
+        from .route import RouteError, load
+
+        try:
+            load(r.keys_dir, images=scn.sensing == "rendered")
+        except RouteError as exc:
+            raise ScenarioError(f"{where}: route.keys_dir: {exc}") from None
     if scn.faults.hidden_key >= 0 and scn.sensing != "rendered":
         raise ScenarioError(f"{where}: faults.hidden_key: hiding a key's view needs sensing = "
                             "'rendered' (the ideal sensings take no key image)")
