@@ -204,6 +204,8 @@ class Run:
 
             self.video = RunVideo(self.video_path, self.video_fps or scn.camera.rate_hz,
                                   scn.camera.camera, start, plant, sensing)
+            if route is not None:
+                self.video.aim(route.keys[0])
         frng = np.random.default_rng([scn.seed, 1])  # faults draw apart from the image noise
         jitter = round(f.latency_jitter_s / dt)
         ctrl = make_law(scn) if route is None else RouteLaw(gains_of(scn), scn.route)
@@ -255,6 +257,8 @@ class Run:
                 key += 1
                 target = stats.target = route.keys[key].pose
                 stats.key = key
+                if self.video is not None:
+                    self.video.aim(route.keys[key])
                 e13, e31, reading = sensing.retarget(route.keys[key])  # may end it: lost_key
                 ctrl.begin(t, e13, e31, reading, last=key == len(route.keys) - 1,
                            odometry_m=route.keys[key].odometry_m)

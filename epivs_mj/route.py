@@ -322,7 +322,7 @@ def for_scenario(scn, out: Path | None = None) -> Route:
     taught path are written there (keys.json, without images: the run's record of its route)."""
     images = scn.sensing == "rendered"
     r = scn.route
-    route = teach(scn, images) if r.waypoints else load(r.keys_dir, images)
+    route = _taught(scn, images) if r.waypoints else load(r.keys_dir, images)
     keys = list(route.keys)
     h = scn.faults.hidden_key
     if h >= len(keys):
@@ -336,6 +336,25 @@ def for_scenario(scn, out: Path | None = None) -> Route:
     if out is not None:
         write(Route(route.start, tuple(k._replace(image=None) for k in keys), route.path), out, scn)
     return route
+
+
+#: Routes taught in this process, by what a teach depends on (``_taught``); the last few only.
+_TAUGHT: dict[tuple, Route] = {}
+_TAUGHT_MAX = 2
+
+
+def _taught(scn, images: bool) -> Route:
+    """``teach(scn, images)``, once per process for the same route: a teach is deterministic
+    (the same scenario gives the same keys), so a sweep's worker teaches each route once."""
+    r, c = scn.route, scn.camera
+    key = (scn.scene, scn.plant, images, r.waypoints, r.key_spacing_m, r.key_turn_deg,
+           r.teach_speed_mps, c.width, c.height, c.focal_mm, c.pixel_um, c.principal_px, c.rate_hz,
+           scn.sim.timestep_s, scn.faults.wheel_friction_scale)
+    if key not in _TAUGHT:
+        while len(_TAUGHT) >= _TAUGHT_MAX:
+            _TAUGHT.pop(next(iter(_TAUGHT)))
+        _TAUGHT[key] = teach(scn, images)
+    return _TAUGHT[key]
 
 
 def aim(sensing, key: Key) -> None:

@@ -360,8 +360,9 @@ def make_jobs(sw: Sweep, out: Path, env: dict[str, str] | None = None) -> list[J
         st = data.get("start", {})
         params = {k: _cell(v) for k, v in over.items() if k not in _START_KEYS}
         params["seed"] = seed
-        for k in _START_KEYS:
-            params[k] = getattr(scn.start, k[6:]) if scn is not None else st.get(k[6:], "")
+        for k in _START_KEYS:  # a route starts at the route's start: no [start] to report
+            params[k] = "" if scn is not None and scn.route.active else (
+                getattr(scn.start, k[6:]) if scn is not None else st.get(k[6:], ""))
         if sw.starts:
             params["start.name"] = start[3] if start is not None else ""
         jobs.append(Job(index, run_id, params, str(out / "runs" / run_id), scn, error, dict(env or {})))

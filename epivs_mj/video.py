@@ -44,6 +44,7 @@ PANEL_W, PANEL_H, STRIP_H = 640, 480, 112
 FRAME_SIZE = (2 * PANEL_W, PANEL_H + STRIP_H)  # (width, height) of every frame
 INSET_W, INSET_H = 200, 150  # the top-down inset of the tracking view
 INSET_TITLE_H = 18  # its title line, above the map
+KEY_W, KEY_H = 192, 144  # a route's current key image, in the onboard panel
 # RGB colours.
 RED, BLUE, GREEN, YELLOW = (220, 40, 40), (40, 90, 230), (30, 160, 50), (250, 210, 20)
 WHITE, BLACK, GREY, DARK = (255, 255, 255), (0, 0, 0), (150, 150, 150), (40, 40, 40)
@@ -130,7 +131,8 @@ def _tick(scale: float, min_px: float = 55.0) -> float:
     return 100.0
 
 
-def top_view(view: View, path: np.ndarray, start: Pose, pose: Pose) -> np.ndarray:
+def top_view(view: View, path: np.ndarray, start: Pose, pose: Pose,
+             target: Pose = TARGET) -> np.ndarray:
     """Schematic top view: metre grid and axes, path so far, start, target and robot."""
     img = np.full((PANEL_H, PANEL_W, 3), 248, np.uint8)
     step = _tick(view.scale)
@@ -146,9 +148,9 @@ def top_view(view: View, path: np.ndarray, start: Pose, pose: Pose) -> np.ndarra
     cv2.putText(img, "x (m)", (PANEL_W - 60, PANEL_H - 24), FONT, 0.5, DARK, 1, AA)
     if len(path) > 1:
         cv2.polylines(img, [top_px(view, path[:, 0], path[:, 1])], False, BLUE, 2, AA)
-    tgt = top_px(view, TARGET.x, TARGET.z)
+    tgt = top_px(view, target.x, target.z)
     cv2.circle(img, tuple(int(c) for c in tgt), 14, RED, 2, AA)
-    for p, colour in ((TARGET, RED), (start, GREEN), (pose, BLACK)):
+    for p, colour in ((target, RED), (start, GREEN), (pose, BLACK)):
         _glyph(img, top_px(view, p.x, p.z), p.phi, colour)
     x1 = label(img, "top view", (6, 6))[2]
     cv2.putText(img, "z (m)", (x1 + 10, 22), FONT, 0.5, DARK, 1, AA)  # axis names: dark on light
@@ -272,7 +274,8 @@ def label(img: np.ndarray, text: str, top_left: tuple[int, int], colour: tuple =
 # --- the top-down inset of the tracking view -----------------------------------------------------
 
 
-def inset_map(view: View, path: np.ndarray, start: Pose, pose: Pose) -> np.ndarray:
+def inset_map(view: View, path: np.ndarray, start: Pose, pose: Pose,
+              target: Pose = TARGET) -> np.ndarray:
     """A title line over a ``view.w`` x ``view.h`` top-down map, for blending onto a dark box:
     faint grid, path so far, start, target pose and the robot with its heading; black where
     nothing is drawn."""
@@ -289,8 +292,8 @@ def inset_map(view: View, path: np.ndarray, start: Pose, pose: Pose) -> np.ndarr
         cv2.line(img, (0, v), (view.w - 1, v), (70, 70, 70), 1)
     if len(path) > 1:
         cv2.polylines(img, [top_px(view, path[:, 0], path[:, 1])], False, LIGHT_BLUE, 2, AA)
-    cv2.circle(img, tuple(int(c) for c in top_px(view, TARGET.x, TARGET.z)), 9, LIGHT_RED, 1, AA)
-    for p, colour in ((TARGET, LIGHT_RED), (start, LIGHT_GREEN), (pose, WHITE)):
+    cv2.circle(img, tuple(int(c) for c in top_px(view, target.x, target.z)), 9, LIGHT_RED, 1, AA)
+    for p, colour in ((target, LIGHT_RED), (start, LIGHT_GREEN), (pose, WHITE)):
         _glyph(img, top_px(view, p.x, p.z), p.phi, colour, size=8.0)
     label(out, f"top view, grid {step:g} m", (1, 0), (220, 220, 220), 0.4, alpha=0.0)
     cv2.line(out, (0, INSET_TITLE_H - 1), (view.w - 1, INSET_TITLE_H - 1), (120, 120, 120), 1)
@@ -371,6 +374,18 @@ class RunVideo:
         self._inset: View | None = None
         self._frame = np.zeros((FRAME_SIZE[1], FRAME_SIZE[0], 3), np.uint8)
         self._pending: tuple | None = None  # the state of the frame in _frame, not yet written
+        self.target = TARGET  # the target pose drawn: C3, or a route's current key (``aim``)
+        self._key: tuple[str, np.ndarray | None] | None = None
+
+    def aim(self, key) -> None:
+        """A route run (``epivs_mj.route``): from now on the target is ``key`` (a ``route.Key``),
+        whose image is shown in the onboard panel's lower right corner."""
+        self.target = key.pose
+        img = None
+        if key.image is not None:
+            img = cv2.resize(np.asarray(key.image, dtype=np.uint8), (KEY_W, KEY_H),
+                             interpolation=cv2.INTER_AREA)
+        self._key = (f"key {key.index}", img)
 
     def record(self, t: float, pose: Pose, cmd, reading) -> None:
         """Add the frame of one control period (the state of its log row).
@@ -440,15 +455,23 @@ class RunVideo:
                 cv2.arrowedLine(img, (x0, y + 10), (x1, y + 10), colour, 2, AA, tipLength=0.4)
                 label(img, name, (x0 - 42 if u > 0 else x0 + 4, y), box=colour, alpha=1.0)
         label(img, title, (6, 6))
+        if self._key is not None:
+            name, key_img = self._key
+            x0, y0 = PANEL_W - KEY_W - 6, PANEL_H - KEY_H - 6
+            if key_img is not None:
+                img[y0:y0 + KEY_H, x0:x0 + KEY_W] = key_img
+                cv2.rectangle(img, (x0 - 1, y0 - 1), (x0 + KEY_W, y0 + KEY_H), WHITE, 1)
+            label(img, f"target: {name}" + ("" if key_img is not None else " (no image)"),
+                  (x0, y0 - 22 if key_img is not None else PANEL_H - 28))
         return img
 
     def _external(self, pose: Pose) -> np.ndarray:
         path = np.array(self.path)
         if not self.mujoco:
-            needed = np.vstack((path, [[self.start.x, self.start.z], [TARGET.x, TARGET.z]]))
+            needed = np.vstack((path, [[self.start.x, self.start.z], [self.target.x, self.target.z]]))
             if self._view is None or not _inside(self._view, needed):
                 self._view = fit_view(needed)  # zooms out only when the path leaves the view
-            return top_view(self._view, path, self.start, pose)
+            return top_view(self._view, path, self.start, pose, self.target)
         w = self.plant.world
         img = np.array(self.plant.render(self.CAMERA), dtype=np.uint8, copy=True)
         size = (img.shape[1], img.shape[0])
@@ -459,7 +482,7 @@ class RunVideo:
         if len(path) > 1:
             uv, ok = px(path)
             cv2.polylines(img, [uv[r] for r in runs(ok)], False, BLUE, 2, AA)
-        for p, colour in ((self.start, GREEN), (TARGET, RED)):
+        for p, colour in ((self.start, GREEN), (self.target, RED)):
             fwd = (p.x - 0.5 * math.sin(p.phi), p.z + 0.5 * math.cos(p.phi))
             (a, b), ok = px([(p.x, p.z), fwd])
             if not ok.all():  # behind the camera
@@ -476,10 +499,10 @@ class RunVideo:
 
     def _inset_map(self, path: np.ndarray, pose: Pose) -> np.ndarray:
         """The top-down inset; its view zooms out only when the path leaves it."""
-        needed = np.vstack((path, [[self.start.x, self.start.z], [TARGET.x, TARGET.z]]))
+        needed = np.vstack((path, [[self.start.x, self.start.z], [self.target.x, self.target.z]]))
         if self._inset is None or not _inside(self._inset, needed, pad_px=10):
             self._inset = fit_view(needed, margin_m=0.3, fill=0.9, size=(INSET_W, INSET_H - INSET_TITLE_H))
-        return inset_map(self._inset, path, self.start, pose)
+        return inset_map(self._inset, path, self.start, pose, self.target)
 
     def _strip(self, t: float, pose: Pose, cmd, reading, ending: str = "") -> np.ndarray:
         """The text strip: state and command, pose and epipoles, the period's problem and how the
