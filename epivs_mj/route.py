@@ -17,9 +17,9 @@ the parallax of a lateral offset.
 
 * *Step 1* of the law (eqs. 12-18, T = ``route.segment_T_s``, the belief d23_m = d12_m = the
   teach's odometry to the key, else ``route.key_spacing_m``) puts the robot on the key's optical
-  axis facing it; skipped when it already lies within ``route.axis_deg`` of that axis facing the
-  key within as much, or when the teach drove less than ``route.step1_min_m`` to the key (the keys
-  of a turn, a few cm apart, where the epipoles of so short a baseline jump about).
+  axis facing it; skipped when it already lies within ``route.axis_deg`` of that axis (a heading
+  offset is the turn's), or when the teach drove less than ``route.step1_min_m`` to the key (the
+  keys of a turn, a few cm apart, where the epipoles of so short a baseline jump about).
 * *Turn*: the key's view turned more than ``route.turn_deg`` from the current one after step 1:
   the robot turns on the spot, w = -``k_heading`` atan(shift23 / alpha), down to half of it. A
   key taken where the robot stands (no parallax between the current image and the key: a turn on
@@ -413,8 +413,8 @@ class RouteLaw:
             self.smc.reset(e13, e31, first.e23, first.e32)
             self.phase = "law"
             return
-        on_axis = all(math.isfinite(e) and abs(math.degrees(math.atan(e / g.alpha_e)))
-                      <= self.spec.axis_deg for e in (first.e23, first.e32))
+        on_axis = math.isfinite(first.e32) and abs(math.degrees(math.atan(
+            first.e32 / g.alpha_e))) <= self.spec.axis_deg  # a heading offset: the turn's job
         near = known and odometry_m < sp.step1_min_m  # a key of a turn: the epipoles of so short
         if on_axis or near:  # a baseline jump about, and the turn and the approach serve
             self.phase = self._after_step1(first)
@@ -450,7 +450,8 @@ class RouteLaw:
                 self.phase = "at_key"  # at the key's position: the turn is left
             else:
                 cmd = self.smc(t - self._t0, measured(r))
-                if self.smc.step == 1:
+                ended = cmd.mode == "hold" and t - self._t0 >= self.seg_gains.T_s
+                if self.smc.step == 1 and not ended:  # (past T the law waits for e12: not here)
                     self._cmd = cmd
                     return cmd
                 self.phase = self._after_step1(r)  # step 1 done (T, or I2-I3 without parallax)

@@ -246,8 +246,8 @@ class RouteSpec:
     segment_T_s: float = _f(4.0, "duration T of step 1 (eq. 18) on the way to a key (s; with "
                             "final = law the last key takes controller.T_s)", ge=0.1)
     axis_deg: float = _f(5.0, "a segment skips step 1 when the robot already lies within this of "
-                         "the key's optical axis and faces the key within this, |atan(e32 / alpha)| "
-                         "and |atan(e23 / alpha)| (deg)", ge=0.0, le=45.0)
+                         "the key's optical axis, |atan(e32 / alpha)| (deg; a heading offset is the "
+                         "turn's)", ge=0.0, le=45.0)
     step1_min_m: float = _f(0.5, "a segment skips step 1 when the teach drove less than this to "
                             "its key (m; the keys of a turn on the spot)", ge=0.0, le=100.0)
     turn_deg: float = _f(10.0, "a segment first turns on the spot while the key's view is turned "

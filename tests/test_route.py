@@ -75,7 +75,7 @@ def test_teach_takes_keys_by_spacing_and_by_turn_and_the_last_at_the_end(tmp_pat
     assert math.hypot(end.x - 1.4, end.z) < 0.05
     doc = json.loads((tmp_path / "keys.json").read_text())
     assert [k["index"] for k in doc["keys"]] == list(range(len(keys)))
-    assert set(doc["keys"][0]) == {"index", "image", "x_m", "z_m", "phi_deg"}
+    assert set(doc["keys"][0]) == {"index", "image", "x_m", "z_m", "phi_deg", "odometry_m"}
     back = load(tmp_path, images=False)
     np.testing.assert_allclose([k.pose[:2] for k in back.keys], [k.pose[:2] for k in keys])
     np.testing.assert_allclose([math.cos(k.pose.phi) for k in back.keys],
@@ -155,3 +155,19 @@ def test_a_malformed_keys_json_is_a_one_line_error(tmp_path):
     with pytest.raises(scenario.ScenarioError) as err:
         scenario.check_runnable(scenario.from_dict({"route": {"keys_dir": str(tmp_path)}}))
     assert "malformed" in str(err.value) and "\n" not in str(err.value)
+
+
+@pytest.mark.slow
+@pytest.mark.parametrize("noise", [0.0, 0.5])
+def test_the_shipped_u_turn_repeats_on_rendered_images(tmp_path, noise):
+    """Issue 13's measure on one start: the shipped route (16 keys, 11.6 m, two 90 deg turns),
+    rendered, MuJoCo, 10 Hz, 0.1 s latency, 10 cm and 5 deg off the taught start."""
+    scn = scenario.load(ROOT / "scenarios" / "route" / "u_turn.toml", [
+        "route.start_offset_m=[-0.07, 0.07]", "route.start_offset_deg=-5.0",
+        f"camera.noise_px={noise}"])
+    m = loop.run(scn, tmp_path)
+    r = m["route"]
+    assert m["stop_reason"] == "converged", m["message"]
+    assert r["keys_reached"] == r["keys_total"] >= 6 and r["length_m"] >= 10.0
+    assert m["final_error"]["position_m"] <= 0.05 and m["final_error"]["heading_deg"] <= 2.0
+    assert r["max_deviation_m"] <= 0.25
