@@ -296,7 +296,9 @@ class Tracker:
 
     ``start`` detects and identifies; ``update`` tracks with pyramidal Lucas-Kanade
     (``cv2.calcOpticalFlowPyrLK``), re-refines each track to the saddle (no drift), drops tracks
-    whose forward-backward error exceeds ``fb_max_px`` or whose id is re-detected elsewhere, then
+    that no longer show their own code and whose forward-backward error exceeds ``fb_max_px``
+    (``_follow``: the backward pass runs on those tracks only), or whose id is re-detected
+    elsewhere, then
     adds re-detected, re-identified corners that are not tracked (re-detection every
     ``redetect_every`` frames; the frames between are tracked only).
     """
@@ -326,8 +328,12 @@ class Tracker:
         keep = ids >= 0
         self.ids, self.pts, self._gray = ids[keep], pts[keep], g
 
-    def _check(self, rgb: np.ndarray, g: np.ndarray, ids: np.ndarray, pts: np.ndarray) -> None:
+    def _check(self, rgb: np.ndarray, g: np.ndarray, ids: np.ndarray, pts: np.ndarray,
+               ok: np.ndarray | None = None) -> None:
         """Re-detect; identify what is new and a rotating subset of the tracks; keep the rest.
+
+        ``ok`` (M,) bool: the tracks that ``verified`` already passed at these positions (None:
+        verify them here).
 
         Tracked corners keep their identity. A detection farther than ``min_distance`` from every
         track is new: it is refined and identified, and enters under its id unless a track holds
@@ -345,7 +351,7 @@ class Tracker:
         if len(pts) and len(fresh):
             dmin = cKDTree(pts).query(fresh, k=1)[0]
             fresh, dmin = fresh[dmin > _SAME_PX], dmin[dmin > _SAME_PX]
-        checked = ~verified(rgb, ids, pts, prm)
+        checked = ~(verified(rgb, ids, pts, prm) if ok is None else ok)
         if len(fresh) and len(pts):  # a detection 1-5 px from a track: it may have drifted
             checked |= np.isfinite(cKDTree(fresh).query(pts, k=1,
                                                         distance_upper_bound=prm.min_distance)[0])
@@ -380,27 +386,53 @@ class Tracker:
         self.ids = np.concatenate((ids[keep], new_ids[new]))
         self.pts = np.vstack((pts[keep].reshape(-1, 2), fresh[new])).astype(np.float32)
 
+    def _lk(self, g: np.ndarray, p0: np.ndarray, back: bool = False) -> tuple[np.ndarray, np.ndarray]:
+        """Pyramidal Lucas-Kanade of the points ``p0`` (N, 2) from the previous grey image into
+        ``g`` (``back``: from ``g`` into the previous one): positions (N, 2) and found (N,) bool."""
+        prm = self.prm
+        a, b = (g, self._gray) if back else (self._gray, g)
+        p, st, _ = cv2.calcOpticalFlowPyrLK(
+            a, b, np.ascontiguousarray(p0, dtype=np.float32).reshape(-1, 1, 2), None,
+            winSize=(prm.lk_window_px, prm.lk_window_px), maxLevel=prm.lk_levels,
+            criteria=(cv2.TERM_CRITERIA_EPS + cv2.TERM_CRITERIA_COUNT, 30, 0.01))
+        return p.reshape(-1, 2), st.ravel() == 1
+
+    def _follow(self, rgb: np.ndarray, g: np.ndarray) -> tuple[np.ndarray, np.ndarray, np.ndarray]:
+        """The tracks in the new frame: (ids, sub-pixel positions, verified), the lost ones dropped.
+
+        Forward Lucas-Kanade, then re-refinement to the saddle. A track that still shows its own
+        code there (``verified``) is kept as it is; only the others get the backward pass and are
+        dropped where the forward-backward error exceeds ``fb_max_px``. A track lost by either
+        pass or outside the image is dropped."""
+        prm = self.prm
+        p0 = self.pts.reshape(-1, 2)
+        p1, good = self._lk(g, p0)
+        hgt, wid = g.shape
+        good &= (p1[:, 0] >= 0) & (p1[:, 0] <= wid - 1) & (p1[:, 1] >= 0) & (p1[:, 1] <= hgt - 1)
+        ids, p0 = self.ids[good], p0[good]
+        pts = refine(g, p1[good], prm.subpix_half)
+        ok = verified(rgb, ids, pts, prm)
+        doubt = np.flatnonzero(~ok)
+        if len(doubt):
+            pb, back = self._lk(g, p1[good][doubt], back=True)
+            back &= np.linalg.norm(pb - p0[doubt], axis=1) <= prm.fb_max_px
+            keep = np.ones(len(ids), dtype=bool)
+            keep[doubt] = back
+            ids, pts, ok = ids[keep], pts[keep], ok[keep]
+        self.dropped_fb += len(self.ids) - len(ids)
+        return ids, pts, ok
+
     def update(self, rgb: np.ndarray) -> None:
         """Follow the tracked corners into the new frame ``rgb`` and re-find lost ones."""
         prm = self.prm
         g = gray(rgb)
         ids, pts = self.ids, self.pts
+        ok = None
         if len(ids) and self._gray is not None:
-            lk = dict(winSize=(prm.lk_window_px, prm.lk_window_px), maxLevel=prm.lk_levels,
-                      criteria=(cv2.TERM_CRITERIA_EPS + cv2.TERM_CRITERIA_COUNT, 30, 0.01))
-            p0 = pts.reshape(-1, 1, 2).astype(np.float32)
-            p1, st1, _ = cv2.calcOpticalFlowPyrLK(self._gray, g, p0, None, **lk)
-            pb, st2, _ = cv2.calcOpticalFlowPyrLK(g, self._gray, p1, None, **lk)
-            fb = np.linalg.norm((pb - p0).reshape(-1, 2), axis=1)
-            good = (st1.ravel() == 1) & (st2.ravel() == 1) & (fb <= prm.fb_max_px)
-            hgt, wid = g.shape
-            p1 = p1.reshape(-1, 2)
-            good &= (p1[:, 0] >= 0) & (p1[:, 0] <= wid - 1) & (p1[:, 1] >= 0) & (p1[:, 1] <= hgt - 1)
-            self.dropped_fb += int((~good).sum())
-            ids, pts = ids[good], refine(g, p1[good], prm.subpix_half)
+            ids, pts, ok = self._follow(rgb, g)
         self._frame += 1
         if self._frame % prm.redetect_every:  # tracking only this frame
             self.ids, self.pts, self._gray = ids, pts.astype(np.float32), g
             return
-        self._check(rgb, g, ids, pts)
+        self._check(rgb, g, ids, pts, ok)
         self._gray = g
