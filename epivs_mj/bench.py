@@ -16,6 +16,8 @@ Measures, each the median of ``--repeats``:
   (target: 2 workers at least 1.6x faster).
 
 Prints the machine (platform, CPU count), the GL backend and renderer, and the package versions.
+The runs write their records into a RAM-backed folder (/dev/shm) where there is one (``scratch``):
+the fsyncs of a run's records on a shared disk are a quarter of an exact run and vary by the run.
 Stage costs of the rendered loop come from ``timing.csv`` (render, tracking, estimation, control)
 and from timing wrappers this command puts around the plant's ``step`` and the log writers
 (physics, recording) for the duration of the measurement.
@@ -56,6 +58,25 @@ SWEEP_POINTS = {"name": "bench_sweep", "sensing": "points", "plant": "mujoco", "
                                "stop_heading_px": 3.0}}
 
 
+#: A RAM-backed folder for the bench's run records, where the machine has one.
+SHM = Path("/dev/shm")
+
+
+def scratch_root() -> str | None:
+    """Where the bench's runs write their records: ``SHM`` when it is a writable folder (its
+    fsync is free), else None (the system's temp folder)."""
+    return str(SHM) if SHM.is_dir() and os.access(SHM, os.W_OK) else None
+
+
+def scratch() -> tempfile.TemporaryDirectory:
+    """A temporary folder under ``scratch_root`` for the runs of one measurement.
+
+    Each run fsyncs scenario.toml, log.csv and timing.csv inside its timed part; on a shared disk
+    those three cost 4-16 ms, a quarter of an exact run's 50 ms, and vary with the other users of
+    the disk. In RAM the figures are the loop's own."""
+    return tempfile.TemporaryDirectory(prefix="epivs-bench-", dir=scratch_root())
+
+
 def _median(xs: list[float]) -> float:
     return float(statistics.median(xs)) if xs else float("nan")
 
@@ -74,7 +95,8 @@ def machine() -> dict[str, Any]:
                             platform.machine(), "cpu_count": os.cpu_count(),
                             "python": platform.python_version(), "versions": versions,
                             "MUJOCO_GL": os.environ.get("MUJOCO_GL"),
-                            "LP_NUM_THREADS": os.environ.get("LP_NUM_THREADS")}
+                            "LP_NUM_THREADS": os.environ.get("LP_NUM_THREADS"),
+                            "scratch": scratch_root() or tempfile.gettempdir()}
     try:
         from .rendering import select_backend
 
@@ -111,7 +133,7 @@ def steps_per_second(data: dict, repeats: int) -> dict[str, Any]:
     from .loop import run
 
     rates, walls, steps = [], [], 0
-    with tempfile.TemporaryDirectory(prefix="epivs-bench-") as tmp:
+    with scratch() as tmp:
         for r in range(repeats):
             m = run(_scn(data), Path(tmp) / f"r{r}")
             steps = m["steps"]
@@ -214,7 +236,7 @@ def _rendered_loop(repeats: int) -> dict[str, Any]:
     stages: dict[str, list[float]] = {k: [] for k in ("physics", "render", "tracking", "estimation",
                                                        "control", "recording", "period")}
     rtf, stop = [], ""
-    with tempfile.TemporaryDirectory(prefix="epivs-bench-") as tmp:
+    with scratch() as tmp:
         for r in range(max(1, min(repeats, 3))):
             physics: list[float] = []
             writes: list[float] = []
@@ -325,7 +347,7 @@ def sweep_speedup(n_runs: int) -> dict[str, Any]:
     from . import scenario, sweep
 
     out: dict[str, Any] = {"runs": n_runs}
-    with tempfile.TemporaryDirectory(prefix="epivs-bench-") as tmp:
+    with scratch() as tmp:
         sw = sweep.Sweep(path=Path(tmp) / "bench_sweep.toml", base=Path(tmp) / "base.toml",
                          name="bench_sweep", base_data=scenario.to_dict(_scn(SWEEP_POINTS)),
                          grid={"seed": list(range(n_runs))}, sets={"camera.noise_px": 0.2})
@@ -370,7 +392,7 @@ def _text(res: dict[str, Any]) -> str:
              f"GL: {m.get('gl_backend')} ({m.get('gl_renderer') or m.get('gl_error', '?')}), "
              f"LP_NUM_THREADS={m.get('LP_NUM_THREADS')}",
              "versions: " + ", ".join(f"{k} {v}" for k, v in m["versions"].items() if v),
-             f"median of {res['repeats']} repeats"]
+             f"median of {res['repeats']} repeats; run records in {m.get('scratch')}"]
     for mode in ("exact", "points"):
         r = res[mode]
         lines.append(f"{mode:7s} (kinematic): {r['steps_per_s']:10.0f} control steps/s "
