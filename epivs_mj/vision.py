@@ -336,21 +336,20 @@ class Tracker:
         verify them here).
 
         Tracked corners keep their identity. A detection farther than ``min_distance`` from every
-        track is new: it is refined and identified, and enters under its id unless a track holds
+        track is new: it is identified (``_fresh``: at whole pixels where it is far from
+        every track, refined once identified), and enters under its id unless a track holds
         that id. Each frame a rotating subset of the tracks (id = frame mod ``check_every``), and
         any two tracks on one corner, are identified again at their own positions: a track that
         now sits on another identified corner has slipped (typically by one square) and is
         dropped; the corner it left re-enters as new once it is found.
         """
         prm = self.prm
-        raw = _detect_raw(g, prm)
-        if len(pts) and len(raw):  # refine only what is not at a track already
-            raw = raw[cKDTree(pts).query(raw, k=1)[0] > _RAW_SAME_PX]
-        fresh = refine(g, raw, prm.subpix_half)
+        fresh, coarse = self._fresh(g, pts)
         dmin = np.full(len(fresh), np.inf)
         if len(pts) and len(fresh):
             dmin = cKDTree(pts).query(fresh, k=1)[0]
-            fresh, dmin = fresh[dmin > _SAME_PX], dmin[dmin > _SAME_PX]
+            far = dmin > _SAME_PX
+            fresh, dmin, coarse = fresh[far], dmin[far], coarse[far]
         checked = ~(verified(rgb, ids, pts, prm) if ok is None else ok)
         if len(fresh) and len(pts):  # a detection 1-5 px from a track: it may have drifted
             checked |= np.isfinite(cKDTree(fresh).query(pts, k=1,
@@ -377,6 +376,10 @@ class Tracker:
         keep &= ~(checked & np.isin(ids, new_ids[new_ids >= 0]))  # its corner found elsewhere
         self.dropped_id += int((~keep).sum())
         new = np.flatnonzero(new_ids >= 0)
+        late = new[coarse[new]]  # identified at whole pixels: refined now
+        fresh[late] = refine(g, fresh[late], prm.subpix_half)
+        if len(late) and len(pts):
+            dmin[late] = cKDTree(pts).query(fresh[late], k=1)[0]
         if len(new) and keep.any() and not keep.all():  # away from every track that stays
             dmin[new] = cKDTree(pts[keep]).query(fresh[new], k=1)[0]
         elif not keep.any():
@@ -385,6 +388,26 @@ class Tracker:
         self.added += len(new)
         self.ids = np.concatenate((ids[keep], new_ids[new]))
         self.pts = np.vstack((pts[keep].reshape(-1, 2), fresh[new])).astype(np.float32)
+
+    def _fresh(self, g: np.ndarray, pts: np.ndarray) -> tuple[np.ndarray, np.ndarray]:
+        """Detections (N, 2) float32 that are not at a track already, and which of them (N,) bool
+        are still at whole pixels.
+
+        A detection within ``min_distance`` + 1 px of a track is refined now (it may be that
+        track's corner, or show that the track drifted). The others, mostly corners that
+        ``identify`` rejects again every frame (the frames' corners, T-junctions), are identified
+        at whole pixels (the square centres it samples are 10 px and more away) and only those it
+        identifies are refined (``_check``)."""
+        prm = self.prm
+        raw = _detect_raw(g, prm)
+        coarse = np.zeros(len(raw), dtype=bool)
+        if len(pts) and len(raw):
+            d = cKDTree(pts).query(raw, k=1)[0]
+            raw, d = raw[d > _RAW_SAME_PX], d[d > _RAW_SAME_PX]  # not at a track already
+            coarse = d > prm.min_distance + 1.0
+        fresh = raw.copy()
+        fresh[~coarse] = refine(g, raw[~coarse], prm.subpix_half)
+        return fresh, coarse
 
     def _lk(self, g: np.ndarray, p0: np.ndarray, back: bool = False) -> tuple[np.ndarray, np.ndarray]:
         """Pyramidal Lucas-Kanade of the points ``p0`` (N, 2) from the previous grey image into

@@ -201,7 +201,8 @@ def test_tracker_keeps_its_tracks_when_detection_finds_nothing(plant, monkeypatc
     img = plant.render()
     tr = vision.Tracker()
     tr.start(img)
-    n = len(tr)
+    before = set(tr.ids.tolist())
     monkeypatch.setattr(vision, "detect_corners", lambda g, prm=None: np.empty((0, 2), np.float32))
     tr.update(img)
-    assert len(tr) == n > 200
+    # every track stays (a corner identified at whole pixels, not when refined, may join)
+    assert before <= set(tr.ids.tolist()) and len(before) > 200
