@@ -206,3 +206,33 @@ def test_tracker_keeps_its_tracks_when_detection_finds_nothing(plant, monkeypatc
     tr.update(img)
     # every track stays (a corner identified at whole pixels, not when refined, may join)
     assert before <= set(tr.ids.tolist()) and len(before) > 200
+
+
+def test_backward_pass_only_on_tracks_that_fail_verification(plant, monkeypatch):
+    """The forward-backward check runs on the doubtful tracks only; two tracks whose ids are
+    swapped (each on the other's corner, no motion: a perfect forward-backward error) still fail
+    verification, are dropped, and come back under their own ids in the next frame."""
+    plant.reset(Pose(0.8, -2.5, math.radians(10.0)))
+    img = plant.render()
+    tr = vision.Tracker()
+    tr.start(img)
+    truth = tr.positions()
+    a, b = 0, len(tr) // 2
+    swapped = [int(tr.ids[a]), int(tr.ids[b])]
+    tr.ids[[a, b]] = tr.ids[[b, a]]
+    backward = []
+    lk = vision.Tracker._lk
+
+    def counted(self, g, p0, back=False):
+        if back:
+            backward.append(len(p0))
+        return lk(self, g, p0, back)
+
+    monkeypatch.setattr(vision.Tracker, "_lk", counted)
+    tr.update(img)
+    assert 2 <= sum(backward) < 0.1 * len(tr)
+    assert not set(swapped) & set(tr.ids.tolist())
+    tr.update(img)
+    got = tr.positions()
+    assert set(truth) <= set(got)
+    assert max(np.hypot(*(got[i] - truth[i])) for i in truth) < 0.05
