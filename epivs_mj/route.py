@@ -5,9 +5,11 @@ is a start pose and keys 0..n-1, each an image taken while the robot drove the t
 its true pose (kept for evaluation and for the ideal sensings only; the rendered loop uses the
 images alone).
 
-Teach (``teach``): the robot drives the waypoints with a pure-pursuit follower on the scenario's
-plant and stores a key every ``route.key_spacing_m`` of path and wherever its heading has turned
-``route.key_turn_deg`` since the last key; the last key is taken at rest at the path's end.
+Teach (``teach``): the robot drives the waypoints on the scenario's plant, each leg by pure
+pursuit and a turn on the spot at every inner waypoint (``Pursuit``), and stores a key every
+``route.key_spacing_m`` of path and wherever its heading has turned ``route.key_turn_deg`` since
+the last key (the keys of a turn are taken where it turns); the last key is taken at rest at the
+path's end.
 
 Repeat (``RouteLaw``), key by key: segment k uses I1 = the image where the segment began and
 I3 = key k. Each period measures the current image against the key's by the least-squares fit
@@ -74,9 +76,12 @@ NEAR_ZOOM = 0.04
 #: this (deg).
 AT_KEY_DEG = 1.0
 
-#: Pure pursuit of the teach: look-ahead distance (m) and the tolerance of the path's end (m).
+#: The teach's driver (``Pursuit``): look-ahead (m), tolerance of a leg's end (m), turn rate on
+#: the spot (rad/s) and the heading tolerance that ends a turn (deg).
 LOOKAHEAD_M = 0.4
 END_TOL_M = 0.02
+TURN_RATE = 0.8
+TURN_TOL_DEG = 0.5
 
 
 class Key(NamedTuple):
@@ -125,54 +130,43 @@ def distance_to_path(points: np.ndarray, path: np.ndarray) -> np.ndarray:
 
 
 class Pursuit:
-    """Pure pursuit of a polyline (the teach's driver): curvature to a point ``LOOKAHEAD_M`` ahead
-    along the path of the robot's projection on it."""
+    """The teach's driver: each leg of the waypoints by pure pursuit (curvature to a point
+    ``LOOKAHEAD_M`` ahead on the leg, slowing to stop at its end), then a turn on the spot to the
+    next leg's heading; done at the last waypoint."""
 
     def __init__(self, waypoints, speed: float):
         self.q = np.asarray(waypoints, dtype=float)
-        seg = np.linalg.norm(np.diff(self.q, axis=0), axis=1)
-        self.s = np.concatenate(([0.0], np.cumsum(seg)))  # arc length at each waypoint
         self.speed = speed
-        self.progress = 0.0
-
-    def _at(self, s: float) -> np.ndarray:
-        s = min(max(s, 0.0), self.s[-1])
-        i = min(int(np.searchsorted(self.s, s, side="right")) - 1, len(self.q) - 2)
-        f = (s - self.s[i]) / max(self.s[i + 1] - self.s[i], 1e-12)
-        return self.q[i] + f * (self.q[i + 1] - self.q[i])
-
-    def _project(self, p: np.ndarray) -> float:
-        """Arc length of the point of the path nearest ``p``, not behind the progress so far and
-        within a few look-aheads of it (the path may cross itself)."""
-        best, best_d = self.progress, math.inf
-        for i in range(len(self.q) - 1):
-            a, b = self.q[i], self.q[i + 1]
-            ab = b - a
-            t = float(np.clip(np.dot(p - a, ab) / max(np.dot(ab, ab), 1e-18), 0.0, 1.0))
-            s = self.s[i] + t * (self.s[i + 1] - self.s[i])
-            d = float(np.linalg.norm(a + t * ab - p))
-            if self.progress - 1e-9 <= s <= self.progress + 3.0 * LOOKAHEAD_M and d < best_d:
-                best, best_d = s, d
-        return best
+        self.leg = 0
+        self.turning = False
 
     def __call__(self, pose: Pose) -> tuple[float, float, bool]:
         """(v, w, done) for the robot at ``pose``."""
+        a, b = self.q[self.leg], self.q[self.leg + 1]
+        if self.turning:
+            err = _wrap(heading_along(b, self.q[self.leg + 2]) - pose.phi)
+            if abs(err) > math.radians(TURN_TOL_DEG):
+                return 0.0, max(-TURN_RATE, min(TURN_RATE, 2.0 * err)), False
+            self.turning, self.leg = False, self.leg + 1
+            a, b = self.q[self.leg], self.q[self.leg + 1]
         p = np.array([pose.x, pose.z])
-        self.progress = max(self.progress, self._project(p))
-        to_end = float(np.linalg.norm(self.q[-1] - p))
-        if self.s[-1] - self.progress < LOOKAHEAD_M and to_end < END_TOL_M:
-            return 0.0, 0.0, True
-        goal = self._at(self.progress + LOOKAHEAD_M)
-        if self.s[-1] - self.progress < LOOKAHEAD_M:
-            goal = self.q[-1]
+        ab = b - a
+        length = float(np.linalg.norm(ab))
+        along = float(np.dot(p - a, ab)) / length
+        to_end = float(np.linalg.norm(b - p))
+        if to_end < END_TOL_M or along >= length:  # at (or past) the leg's end
+            if self.leg + 2 >= len(self.q):
+                return 0.0, 0.0, True
+            self.turning = True
+            return 0.0, 0.0, False
+        goal = a + ab * min(1.0, (along + LOOKAHEAD_M) / length)
         d = goal - p
         c, s = math.cos(pose.phi), math.sin(pose.phi)
         lat, fwd = c * d[0] + s * d[1], -s * d[0] + c * d[1]  # in the robot's frame (x right, z fwd)
-        dist2 = max(lat * lat + fwd * fwd, 1e-9)
-        v = min(self.speed, 0.05 + 0.8 * (self.s[-1] - self.progress + to_end))
-        if fwd < 0.0:  # the goal is behind: turn toward it on the spot
-            return 0.0, math.copysign(1.0, -lat), False
-        return v, -2.0 * lat / dist2 * v, False
+        if fwd <= 0.0:  # the goal is behind: turn toward it on the spot
+            return 0.0, math.copysign(TURN_RATE, -lat), False
+        v = min(self.speed, 0.03 + 0.8 * (length - along))
+        return v, -2.0 * lat / max(lat * lat + fwd * fwd, 1e-9) * v, False
 
 
 # --- teach ----------------------------------------------------------------------------------
@@ -196,7 +190,8 @@ def teach(scn, images: bool, out: Path | None = None) -> Route:
         path = [start]
         keys: list[Key] = []
         last, since = start, 0.0
-        budget = round((drive.s[-1] / r.teach_speed_mps * 3.0 + 60.0) / (period * dt))
+        length = float(np.sum(np.linalg.norm(np.diff(drive.q, axis=0), axis=1)))
+        budget = round((length / r.teach_speed_mps * 3.0 + 20.0 * len(wps) + 60.0) / (period * dt))
         turn = math.radians(r.key_turn_deg)
 
         def take(pose: Pose, driven: float) -> None:
@@ -399,7 +394,7 @@ class RouteLaw:
         """Start a segment at time ``t`` toward a key (``last``: the route's last key;
         ``odometry_m``: how far the teach drove to it from the key before)."""
         sp = self.spec
-        known = math.isfinite(odometry_m) and odometry_m > 0.0
+        known = math.isfinite(odometry_m) and odometry_m >= 0.0
         d = max(odometry_m, D_MIN) if known else sp.key_spacing_m
         self.gains = replace(self.gains, d23_m=d, d12_m=d)
         self.seg_gains = replace(self.seg_gains, d23_m=d, d12_m=d)
