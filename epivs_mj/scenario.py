@@ -191,8 +191,9 @@ class VisionSpec:
     redetect_every: int = _f(1, "frames between re-detections and re-identifications of the corners "
                              "(lost ones come back, slipped tracks go); the frames between are "
                              "tracked only", ge=1, le=100_000)
-    fb_max_px: float = _f(0.5, "forward-backward tracking error above which a track is dropped (px)",
-                          gt=0.0, le=1000.0)
+    fb_max_px: float = _f(0.5, "forward-backward tracking error above which a track is dropped "
+                          "(px; checked on the tracks whose colour code does not verify at their "
+                          "new position)", gt=0.0, le=1000.0)
     max_jump_px: float = _f(200.0, "an epipole that moves more than this in one period (far from the "
                             "target) is flagged implausible and held (px)", gt=0.0, le=1e6)
 
