@@ -97,7 +97,7 @@ def cmd_run(args: argparse.Namespace) -> int:
 
 def cmd_teach(args: argparse.Namespace) -> int:
     """Drive a route's waypoints and store its key images (``epivs_mj.route.teach``)."""
-    from .route import teach
+    from .route import TeachError, teach
 
     path = shipped.resolve(args.scenario)
     scn = load(path, args.set)
@@ -108,7 +108,11 @@ def cmd_teach(args: argparse.Namespace) -> int:
         raise BadInput(f"{args.scenario}: plant: key images are rendered on the mujoco plant")
     out = record.prepare_out(args.out)
     t0 = time.perf_counter()
-    route = teach(scn, images=True, out=out)
+    try:
+        route = teach(scn, images=True, out=out)
+    except TeachError as exc:
+        print(f"epivs-mj: teach failed: {exc}", file=sys.stderr)
+        return EXIT_NOT_CONVERGED
     print(f"{scn.name}: {len(route.keys)} keys over {len(route.path)} taught poses, wall "
           f"{time.perf_counter() - t0:.2f} s -> {out / 'keys.json'}")
     return 0

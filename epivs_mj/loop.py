@@ -6,8 +6,9 @@ of ``log.csv``; a last row holds the final state. The run ends with a named ``st
 ``converged`` (the law's stop condition |e12 - e13| < stop_px), ``timeout``, ``aligned_start``,
 ``too_few_features``, ``degenerate_geometry``, ``invalid_epipole``, ``left_workspace``,
 ``physics_warning``, ``diverged`` (moving away from the target, ``limits.diverge_*``),
-``interrupted``, ``error``, or ``stopped_short`` (the law's stop condition met
-while the current image is still far from the target image, see ``controller.stop_image_px``).
+``interrupted``, ``error``, ``lost_key`` and ``teach_failed`` (route runs), or
+``stopped_short`` (the law's stop condition met while the current image is still far from the
+target image, see ``controller.stop_image_px``).
 
 A scenario with a ``[route]`` repeats a taught route key by key (``epivs_mj.route``): the target
 of each period is the current key (the guards measure from it), log.csv gains a ``key`` column,
@@ -31,7 +32,7 @@ from .faults import Occlusion, jittered_latency
 from .geometry import Pose
 from .laws import make_law, needs_of
 from .plant import Plant
-from .route import Route, RouteError, RouteLaw, aim, distance_to_path, path_length
+from .route import Route, RouteError, RouteLaw, TeachError, aim, distance_to_path, path_length
 from .route import for_scenario as route_of
 from .scenario import Scenario, dumps, estimator_of
 from .sensing import ExactSensing, PointsSensing, Reading, Sensing, SensingFailure, paper_points
@@ -160,6 +161,8 @@ class Run:
             reason, message = "aligned_start", str(exc)
         except RouteError as exc:
             reason, message = "error", str(exc)
+        except TeachError as exc:
+            reason, message = "teach_failed", str(exc)
         except Exception as exc:  # noqa: BLE001 - a run never ends in a traceback; say what happened
             first = (str(exc).strip().splitlines() or [""])[0]  # one line (OpenCV's span several)
             reason, message = "error", f"{type(exc).__name__}: {first}"

@@ -76,6 +76,9 @@ NEAR_ZOOM = 0.04
 #: this (deg).
 AT_KEY_DEG = 1.0
 
+#: The teach's control rate (Hz), whatever the repeat's: the same waypoints give the same keys.
+TEACH_RATE_HZ = 10.0
+
 #: The teach's driver (``Pursuit``): look-ahead (m), tolerance of a leg's end (m), turn rate on
 #: the spot (rad/s) and the heading tolerance that ends a turn (deg).
 LOOKAHEAD_M = 0.4
@@ -183,7 +186,7 @@ def teach(scn, images: bool, out: Path | None = None) -> Route:
     plant = make_plant(scn)
     try:
         dt = plant.timestep
-        period = max(1, round(1.0 / (scn.camera.rate_hz * dt)))
+        period = max(1, round(1.0 / (TEACH_RATE_HZ * dt)))
         start = Pose(wps[0][0], wps[0][1], heading_along(wps[0], wps[1]))
         plant.reset(start)
         drive = Pursuit(wps, r.teach_speed_mps)
@@ -211,7 +214,9 @@ def teach(scn, images: bool, out: Path | None = None) -> Route:
                 take(pose, since)
                 last, since = pose, 0.0
         else:
-            raise RuntimeError(f"teach: the robot did not reach the path's end in {budget} periods")
+            p = plant.pose()
+            raise TeachError(f"teach: the robot did not reach the path's end in {budget * period * dt:g} "
+                             f"s (stuck at x = {p.x:.2f}, z = {p.z:.2f} m: an obstacle on the way?)")
         plant.set_command(0.0, 0.0)
         plant.step(round(1.0 / dt))  # come to rest
         end = plant.pose()
@@ -267,6 +272,10 @@ def write(route: Route, folder: Path, scn=None) -> Path:
 
 class RouteError(ValueError):
     """A keys folder that cannot be used (one line for the user)."""
+
+
+class TeachError(RuntimeError):
+    """A teach that could not drive its waypoints (the run's ``stop_reason = "teach_failed"``)."""
 
 
 def load(folder: str | Path, images: bool) -> Route:

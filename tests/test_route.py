@@ -171,3 +171,10 @@ def test_the_shipped_u_turn_repeats_on_rendered_images(tmp_path, noise):
     assert r["keys_reached"] == r["keys_total"] >= 6 and r["length_m"] >= 10.0
     assert m["final_error"]["position_m"] <= 0.05 and m["final_error"]["heading_deg"] <= 2.0
     assert r["max_deviation_m"] <= 0.25
+
+
+def test_a_teach_into_a_wall_ends_as_teach_failed(tmp_path):
+    scn = _scn(plant="mujoco", **{"route.waypoints": [[1.4, 0.0], [1.4, 6.0]]})
+    m = loop.run(scn, tmp_path)
+    assert m["stop_reason"] == "teach_failed"
+    assert "did not reach the path's end" in m["message"] and "\n" not in m["message"]
