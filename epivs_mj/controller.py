@@ -156,6 +156,11 @@ class Gains:
     step2_early_periods: int = setting(3, "step2_entry = parallax: periods in a row (a one-frame "
                                        "dropout is a glitch, not the end of the parallax)", ge=1,
                                        le=1000)
+    accel_max: float = setting(3.0, "most |v| may change per second (m/s^2; 0 = unlimited, the paper): "
+                               "near the singularity of (11) the decoupled v of (15) is 1 / sin(phi2 - "
+                               "psi2) times the noise of e32 and flips between +-v_max from one "
+                               "period to the next; step 1's w of (10) is then decoupled for the "
+                               "limited v", ge=0.0, le=MAX_GAIN)
     hold_decay: float = setting(0.5, "a period without usable epipoles repeats the last command "
                                 "times this (1 = hold it, 0 = stop)", ge=0.0, le=1.0)
     aligned_tol_px: float = setting(1.0, "a start with |e31| below this is aligned with the target's "
@@ -211,7 +216,7 @@ class Gains:
 _PAPER = dict(d23_m=10.0, d12_m=10.0, threshold_rad=0.03, escape_band=3.0, distances="constant",
               surface_hold=False, governor=False, rotate_first=False, saturation="curvature",
               boundary_px=0.0, stop_px=0.05, stop_heading_px=1.5, stop_periods=1, step2_entry="time",
-              step2_early_periods=1, hold_decay=1.0)
+              step2_early_periods=1, hold_decay=1.0, accel_max=0.0)
 PROFILE_DEFAULTS: dict[str, dict] = {
     "robust": {},
     "paper": _PAPER,
@@ -379,6 +384,7 @@ class EpipolarSMC:
         self._xi12s: deque[float] = deque(maxlen=NOISE_WINDOW)
         self._xi21s: deque[float] = deque(maxlen=NOISE_WINDOW)
         self._last = Command(0.0, 0.0, 0.0, 0.0, 1, "hold", 0.0, 0.0)
+        self._t_now = self._t_cmd = 0.0  # the time of this period and of the last command
         self._d_last = (g.d23_m, g.d12_m)
 
     # -- one period ------------------------------------------------------------------------------
@@ -386,6 +392,7 @@ class EpipolarSMC:
     def __call__(self, t: float, m: Measured) -> Command:
         """The command for the period starting at time ``t`` (s) from the measured epipoles."""
         g = self.g
+        self._t_now = t
         t1 = self._tick(t)
         needed = (m.e23, m.e32) if self.step == 1 and t1 < g.T else (m.e12, m.e21)
         usable = all(map(math.isfinite, needed))
@@ -407,6 +414,7 @@ class EpipolarSMC:
     def align(self, t: float, m: Measured) -> Command:
         """Step 1's law alone at time ``t`` (eqs. 12-18; zero references past T), whatever the
         step: the two-view law of ref. [20]. The caller checks that e23, e32 are finite."""
+        self._t_now = t
         v, w, mode, e23d, e32d = self._step1(self._tick(t), m)
         return self._saturated(v, w, mode, e23d, e32d)
 
@@ -416,6 +424,7 @@ class EpipolarSMC:
         g = self.g
         self._last = self._last._replace(v=self._last.v * g.hold_decay, w=self._last.w * g.hold_decay,
                                          mode="hold", store_aligned=False)
+        self._t_cmd = self._t_now
         return self._last
 
     def _tick(self, t: float) -> float:
@@ -433,8 +442,19 @@ class EpipolarSMC:
             vs, ws = saturate_wheels(v, w, g.v_max, g.w_max)
         else:
             vs, ws = saturate(v, w, g.v_max, g.w_max)
+        vs = self._slew(vs)
+        self._t_cmd = self._t_now
         self._last = Command(vs, ws, v, w, self.step, mode, e23d, e32d)
         return self._last
+
+    def _slew(self, v: float) -> float:
+        """``v`` within ``accel_max`` times the time since the last command of that command's v
+        (``Gains.accel_max``; 0 = unlimited)."""
+        a = self.g.accel_max
+        if a <= 0.0:
+            return v
+        dv = a * max(0.0, self._t_now - self._t_cmd)
+        return max(self._last.v - dv, min(self._last.v + dv, v))
 
     def _near_target(self, t: float, m: Measured) -> bool:
         """``step2_entry = "parallax"``: I2-I3 without parallax for ``step2_early_periods`` periods
@@ -486,6 +506,7 @@ class EpipolarSMC:
             # scaled by 2 v_max / |v|: the farther from feasible, the slower the robot drives
             # along the line to C3 while w turns it out of the band.
             v_ok = max(-g.v_max, min(g.v_max, v)) * min(1.0, 2.0 * g.v_max / abs(v)) if v else 0.0
+            v_ok = self._slew(v_ok)  # accel_max: the w below decouples the v the robot will get
             return v_ok, c1sq * u_c / g.alpha_e + sin_a * v_ok / d23, "decoupling", e23d, e32d
         w = (c1sq * u_c - c2sq * u_t) / g.alpha_e
         return v, w, "decoupling", e23d, e32d

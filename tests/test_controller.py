@@ -1,6 +1,7 @@
 """The control law: references (18), bounded law (16)-(17), step 2 (19)-(22), saturation."""
 
 import math
+import random
 
 import pytest
 
@@ -281,3 +282,19 @@ def test_the_believed_alpha_is_the_cameras_to_the_bit(focal_mm, pixel_um):
     from epivs_mj.geometry import alpha_x
 
     assert c.Gains(focal_mm=focal_mm, pixel_um=pixel_um).alpha_e == alpha_x(focal_mm, pixel_um)
+
+
+def test_accel_max_bounds_the_change_of_v():
+    """Robust: noisy e32 near the singular band makes the decoupled v of (15) flip sign from one
+    period to the next; v changes by at most accel_max per second. The paper's v is unlimited."""
+    rng = random.Random(0)
+    for g, bound in ((c.Gains().resolved(10.0, 0.1), 0.3), (c.Gains.of_profile("paper"), None)):
+        ctl = c.EpipolarSMC(g)
+        ctl.reset(e13=-60.0, e31=-30.0, e23_0=60.0, e32_0=-600.0)
+        vs = [ctl(0.1 * k, c.Measured(60.0 + rng.gauss(0.0, 3.0), -600.0 + rng.gauss(0.0, 20.0),
+                                      math.nan, math.nan)).v for k in range(30)]
+        jumps = max(abs(b - a) for a, b in zip(vs[:-1], vs[1:], strict=True))
+        if bound is None:
+            assert jumps > 0.3
+        else:
+            assert jumps <= bound + 1e-12 and abs(vs[0]) == 0.0
