@@ -87,6 +87,11 @@ class Gains:
     k1: float = setting(1.0, "switched gain of eq. (21) (px/s)", ge=0.0, le=MAX_GAIN)
     e23_switch_px: float = setting(20.0, "step 2: switch w from e23 to e22ar once |e23| exceeds this "
                                    "(px), eq. (22)", gt=0.0)
+    e23_switch_periods: int = setting(3, "eq. (22)'s switch from e23 needs |e23| beyond e23_switch_px, "
+                                      "or e23 unmeasurable, this many periods in a row (1 = the "
+                                      "paper: one noisy or dropped frame latches it while the "
+                                      "robot is still far from C3 and e23 would steer it there)",
+                                      ge=1, le=1000)
     v_max: float = setting(1.2, "saturation of |v| (m/s)", ge=0.001, le=100.0)
     w_max_deg: float = setting(300.0, "saturation of |w| (deg/s)", ge=0.1, le=36000.0)
     rotate_first: bool = setting(True, "step 1: while e23 is on the side opposite to its reference "
@@ -160,7 +165,14 @@ class Gains:
                                "near the singularity of (11) the decoupled v of (15) is 1 / sin(phi2 - "
                                "psi2) times the noise of e32 and flips between +-v_max from one "
                                "period to the next; step 1's w of (10) is then decoupled for the "
-                               "limited v", ge=0.0, le=MAX_GAIN)
+                               "limited v (step 1 only: in step 2 a limit let the robot overshoot "
+                               "C3 at 5 Hz)", ge=0.0, le=MAX_GAIN)
+    turn_first_deg: float = setting(10.0, "step 2 with final_heading = e21: v of (21) is scaled by "
+                                    "1 - |heading error| / this, 0 beyond it (the heading error from "
+                                    "xi21 = e21 - e31): the stop's xi12 = 0, xi21 = 0 hold on the whole "
+                                    "line C1 C3 with phi2 = 0, so the robot must reach that line along "
+                                    "the target's axis, where step 1 left it (0 = off, the paper)",
+                                    ge=0.0, le=90.0)
     hold_decay: float = setting(0.5, "a period without usable epipoles repeats the last command "
                                 "times this (1 = hold it, 0 = stop)", ge=0.0, le=1.0)
     aligned_tol_px: float = setting(1.0, "a start with |e31| below this is aligned with the target's "
@@ -216,7 +228,8 @@ class Gains:
 _PAPER = dict(d23_m=10.0, d12_m=10.0, threshold_rad=0.03, escape_band=3.0, distances="constant",
               surface_hold=False, governor=False, rotate_first=False, saturation="curvature",
               boundary_px=0.0, stop_px=0.05, stop_heading_px=1.5, stop_periods=1, step2_entry="time",
-              step2_early_periods=1, hold_decay=1.0, accel_max=0.0)
+              step2_early_periods=1, hold_decay=1.0, accel_max=0.0,
+              turn_first_deg=0.0, e23_switch_periods=1)
 PROFILE_DEFAULTS: dict[str, dict] = {
     "robust": {},
     "paper": _PAPER,
@@ -380,6 +393,7 @@ class EpipolarSMC:
         self._rate = 1.0
         self._use_ar = False
         self._flat = 0  # consecutive periods of step 1 with I2-I3 unmeasurable or without parallax
+        self._e23_off = 0  # consecutive periods of step 2 with e23 lost or beyond e23_switch_px
         self._at_goal = 0  # consecutive periods of step 2 with the stop condition met
         self._xi12s: deque[float] = deque(maxlen=NOISE_WINDOW)
         self._xi21s: deque[float] = deque(maxlen=NOISE_WINDOW)
@@ -442,13 +456,13 @@ class EpipolarSMC:
             vs, ws = saturate_wheels(v, w, g.v_max, g.w_max)
         else:
             vs, ws = saturate(v, w, g.v_max, g.w_max)
-        vs = self._slew(vs)
+        vs = self._slew(vs) if self.step == 1 else vs  # step 2's v of (21) is smooth
         self._t_cmd = self._t_now
         self._last = Command(vs, ws, v, w, self.step, mode, e23d, e32d)
         return self._last
 
     def _slew(self, v: float) -> float:
-        """``v`` within ``accel_max`` times the time since the last command of that command's v
+        """Step 1: ``v`` within ``accel_max`` times the time since the last command of that command's v
         (``Gains.accel_max``; 0 = unlimited)."""
         a = self.g.accel_max
         if a <= 0.0:
@@ -586,7 +600,9 @@ class EpipolarSMC:
         # final_heading = "e21" uses xi21 = e21 - e31 instead of e22ar: zero at the target only
         # with phi2 = 0, from the long, well-conditioned I1-I2 baseline; it also takes over once the
         # depth is reached, and the stop then waits for the heading too.
-        if not self._use_ar and (not math.isfinite(m.e23) or abs(m.e23) > g.e23_switch_px
+        off = not math.isfinite(m.e23) or abs(m.e23) > g.e23_switch_px
+        self._e23_off = self._e23_off + 1 if off else 0
+        if not self._use_ar and (self._e23_off >= g.e23_switch_periods
                                  or (depth_done and g.final_heading == "e21")):
             self._use_ar = g.final_heading == "e21" or math.isfinite(m.e22ar)
         at_goal = depth_done and (g.final_heading != "e21"
@@ -609,9 +625,16 @@ class EpipolarSMC:
             # s takes to come back. Keep the state on the surface s = 0 instead.
             self._xi0 = -xi12 / g.k0
         if not self._use_ar:
-            e_rot, mode = m.e23, "depth_e23"
+            e_rot, mode = m.e23, "depth_e23"  # NaN (a dropped frame): w = 0 this period
         elif g.final_heading == "e21":
             e_rot, mode = xi21, "depth_e21"
+            if g.turn_first_deg > 0.0 and math.isfinite(xi21):
+                # (19)'s xi12 = 0 and xi21 = 0 hold anywhere on the line C1 C3 with phi2 = 0: what
+                # puts the robot on C3 is step 1's x2 = 0, kept only if step 2 translates along the
+                # target's axis. After an early step 2 (step2_entry = parallax) the heading can be
+                # tens of degrees off: turn first, translate as the heading comes in.
+                err = math.degrees(abs(xi21) * math.cos(a2) ** 2 / g.alpha_e)  # d e21 / d phi2
+                v *= max(0.0, 1.0 - err / g.turn_first_deg)
         else:
             e_rot, mode = m.e22ar, "depth_e22ar"
         w = -g.k_w * sat_sign(e_rot, g.boundary_px) if math.isfinite(e_rot) else 0.0

@@ -298,3 +298,32 @@ def test_accel_max_bounds_the_change_of_v():
             assert jumps > 0.3
         else:
             assert jumps <= bound + 1e-12 and abs(vs[0]) == 0.0
+
+
+def _in_step2(g: c.Gains) -> c.EpipolarSMC:
+    ctl = c.EpipolarSMC(g)
+    ctl.reset(e13=-60.0, e31=-300.0, e23_0=-40.0, e32_0=-120.0)
+    ctl(0.0, c.Measured(-40.0, -120.0, -50.0, -300.0))
+    ctl(g.T + 0.1, c.Measured(0.0, 0.0, -50.0, -300.0))  # step 2 from T on
+    assert ctl.step == 2
+    return ctl
+
+
+def test_turn_first_holds_v_while_the_heading_is_off():
+    """Robust step 2 on e21: v of (21) waits while xi21 says the heading is over turn_first_deg
+    off (xi12 = xi21 = 0 on the whole line C1 C3); the paper translates at once."""
+    far = c.Measured(math.nan, math.nan, -50.0, -300.0 + 400.0)  # e23 lost, xi21 = 400 px
+    for g, moves in ((c.Gains().resolved(10.0, 0.1), False), (c.Gains.of_profile("paper"), True)):
+        ctl = _in_step2(g)
+        cmds = [ctl(g.T + 0.1 * k, far) for k in range(2, 6)]
+        assert cmds[-1].mode == "depth_e21" and (abs(cmds[-1].v) > 0.0) == moves
+
+
+def test_one_lost_e23_does_not_latch_the_switch_of_eq22():
+    """Robust: eq. (22)'s switch from e23 needs e23 lost or large e23_switch_periods periods in a
+    row; the paper latches on the first."""
+    for g, latched in ((c.Gains().resolved(10.0, 0.1), False), (c.Gains.of_profile("paper"), True)):
+        ctl = _in_step2(g)
+        ctl(g.T + 0.2, c.Measured(math.nan, math.nan, -50.0, -300.0))
+        cmd = ctl(g.T + 0.3, c.Measured(2.0, 1.0, -50.0, -300.0))
+        assert (cmd.mode == "depth_e21") == latched
