@@ -161,12 +161,11 @@ class Gains:
     step2_early_periods: int = setting(3, "step2_entry = parallax: periods in a row (a one-frame "
                                        "dropout is a glitch, not the end of the parallax)", ge=1,
                                        le=1000)
-    accel_max: float = setting(3.0, "most |v| may change per second (m/s^2; 0 = unlimited, the paper): "
-                               "near the singularity of (11) the decoupled v of (15) is 1 / sin(phi2 - "
-                               "psi2) times the noise of e32 and flips between +-v_max from one "
-                               "period to the next; step 1's w of (10) is then decoupled for the "
-                               "limited v (step 1 only: in step 2 a limit let the robot overshoot "
-                               "C3 at 5 Hz)", ge=0.0, le=MAX_GAIN)
+    accel_max: float = setting(3.0, "step 1: the most |v| may grow per second, braking free (m/s^2; "
+                               "0 = unlimited, the paper): near the singularity of (11) the "
+                               "decoupled v of (15) is 1 / sin(phi2 - psi2) times the noise of e32 "
+                               "and flipped between +-v_max from one period to the next; step 1's "
+                               "w of (10) is decoupled for the limited v", ge=0.0, le=MAX_GAIN)
     turn_first_deg: float = setting(10.0, "step 2 with final_heading = e21: v of (21) is scaled by "
                                     "1 - |heading error| / this, 0 beyond it (the heading error from "
                                     "xi21 = e21 - e31): the stop's xi12 = 0, xi21 = 0 hold on the whole "
@@ -462,13 +461,17 @@ class EpipolarSMC:
         return self._last
 
     def _slew(self, v: float) -> float:
-        """Step 1: ``v`` within ``accel_max`` times the time since the last command of that command's v
-        (``Gains.accel_max``; 0 = unlimited)."""
+        """Step 1: ``|v|`` grows by at most ``accel_max`` times the time since the last command;
+        braking (toward rest, or through it to rest) is not limited (``Gains.accel_max``; 0 =
+        unlimited)."""
         a = self.g.accel_max
         if a <= 0.0:
             return v
         dv = a * max(0.0, self._t_now - self._t_cmd)
-        return max(self._last.v - dv, min(self._last.v + dv, v))
+        base = self._last.v if v * self._last.v > 0.0 else 0.0  # a reversal brakes to rest first
+        # Braking (|v| below the last, or to rest on a reversal) is not limited: near C3 the law
+        # slows down as it asks; only the growth of |v| is.
+        return math.copysign(min(abs(v), abs(base) + dv), v)
 
     def _near_target(self, t: float, m: Measured) -> bool:
         """``step2_entry = "parallax"``: I2-I3 without parallax for ``step2_early_periods`` periods

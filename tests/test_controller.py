@@ -284,20 +284,22 @@ def test_the_believed_alpha_is_the_cameras_to_the_bit(focal_mm, pixel_um):
     assert c.Gains(focal_mm=focal_mm, pixel_um=pixel_um).alpha_e == alpha_x(focal_mm, pixel_um)
 
 
-def test_accel_max_bounds_the_change_of_v():
+def test_accel_max_bounds_the_growth_of_v():
     """Robust: noisy e32 near the singular band makes the decoupled v of (15) flip sign from one
-    period to the next; v changes by at most accel_max per second. The paper's v is unlimited."""
+    period to the next; in step 1 |v| grows by at most accel_max per second (a reversal brakes to
+    rest first), braking is free. The paper's v is unlimited."""
     rng = random.Random(0)
     for g, bound in ((c.Gains().resolved(10.0, 0.1), 0.3), (c.Gains.of_profile("paper"), None)):
         ctl = c.EpipolarSMC(g)
         ctl.reset(e13=-60.0, e31=-30.0, e23_0=60.0, e32_0=-600.0)
         vs = [ctl(0.1 * k, c.Measured(60.0 + rng.gauss(0.0, 3.0), -600.0 + rng.gauss(0.0, 20.0),
                                       math.nan, math.nan)).v for k in range(30)]
-        jumps = max(abs(b - a) for a, b in zip(vs[:-1], vs[1:], strict=True))
+        pairs = list(zip(vs[:-1], vs[1:], strict=True))
+        growth = max(abs(b) - (abs(a) if a * b > 0.0 else 0.0) for a, b in pairs)
         if bound is None:
-            assert jumps > 0.3
+            assert growth > 0.3
         else:
-            assert jumps <= bound + 1e-12 and abs(vs[0]) == 0.0
+            assert growth <= bound + 1e-12 and abs(vs[0]) == 0.0
 
 
 def _in_step2(g: c.Gains) -> c.EpipolarSMC:
