@@ -1,6 +1,7 @@
 """The control law: references (18), bounded law (16)-(17), step 2 (19)-(22), saturation."""
 
 import math
+import random
 
 import pytest
 
@@ -281,3 +282,50 @@ def test_the_believed_alpha_is_the_cameras_to_the_bit(focal_mm, pixel_um):
     from epivs_mj.geometry import alpha_x
 
     assert c.Gains(focal_mm=focal_mm, pixel_um=pixel_um).alpha_e == alpha_x(focal_mm, pixel_um)
+
+
+def test_accel_max_bounds_the_growth_of_v():
+    """Robust: noisy e32 near the singular band makes the decoupled v of (15) flip sign from one
+    period to the next; in step 1 |v| grows by at most accel_max per second (a reversal brakes to
+    rest first), braking is free. The paper's v is unlimited."""
+    rng = random.Random(0)
+    for g, bound in ((c.Gains().resolved(10.0, 0.1), 0.3), (c.Gains.of_profile("paper"), None)):
+        ctl = c.EpipolarSMC(g)
+        ctl.reset(e13=-60.0, e31=-30.0, e23_0=60.0, e32_0=-600.0)
+        vs = [ctl(0.1 * k, c.Measured(60.0 + rng.gauss(0.0, 3.0), -600.0 + rng.gauss(0.0, 20.0),
+                                      math.nan, math.nan)).v for k in range(30)]
+        pairs = list(zip(vs[:-1], vs[1:], strict=True))
+        growth = max(abs(b) - (abs(a) if a * b > 0.0 else 0.0) for a, b in pairs)
+        if bound is None:
+            assert growth > 0.3
+        else:
+            assert growth <= bound + 1e-12 and abs(vs[0]) == 0.0
+
+
+def _in_step2(g: c.Gains) -> c.EpipolarSMC:
+    ctl = c.EpipolarSMC(g)
+    ctl.reset(e13=-60.0, e31=-300.0, e23_0=-40.0, e32_0=-120.0)
+    ctl(0.0, c.Measured(-40.0, -120.0, -50.0, -300.0))
+    ctl(g.T + 0.1, c.Measured(0.0, 0.0, -50.0, -300.0))  # step 2 from T on
+    assert ctl.step == 2
+    return ctl
+
+
+def test_turn_first_holds_v_while_the_heading_is_off():
+    """Robust step 2 on e21: v of (21) waits while xi21 says the heading is over turn_first_deg
+    off (xi12 = xi21 = 0 on the whole line C1 C3); the paper translates at once."""
+    far = c.Measured(math.nan, math.nan, -50.0, -300.0 + 400.0)  # e23 lost, xi21 = 400 px
+    for g, moves in ((c.Gains().resolved(10.0, 0.1), False), (c.Gains.of_profile("paper"), True)):
+        ctl = _in_step2(g)
+        cmds = [ctl(g.T + 0.1 * k, far) for k in range(2, 6)]
+        assert cmds[-1].mode == "depth_e21" and (abs(cmds[-1].v) > 0.0) == moves
+
+
+def test_one_lost_e23_does_not_latch_the_switch_of_eq22():
+    """Robust: eq. (22)'s switch from e23 needs e23 lost or large e23_switch_periods periods in a
+    row; the paper latches on the first."""
+    for g, latched in ((c.Gains().resolved(10.0, 0.1), False), (c.Gains.of_profile("paper"), True)):
+        ctl = _in_step2(g)
+        ctl(g.T + 0.2, c.Measured(math.nan, math.nan, -50.0, -300.0))
+        cmd = ctl(g.T + 0.3, c.Measured(2.0, 1.0, -50.0, -300.0))
+        assert (cmd.mode == "depth_e21") == latched
