@@ -178,3 +178,15 @@ def test_a_teach_into_a_wall_ends_as_teach_failed(tmp_path):
     m = loop.run(scn, tmp_path)
     assert m["stop_reason"] == "teach_failed"
     assert "did not reach the path's end" in m["message"] and "\n" not in m["message"]
+
+
+def test_the_last_key_can_take_the_papers_whole_law(tmp_path):
+    """route.final = "law": a last leg off the previous key's axis ends with the law's step 2
+    (eqs. 19-22) and its stop."""
+    scn = _scn(sensing="exact", plant="kinematic", **{
+        "route.final": "law", "route.waypoints": [[1.4, -2.6], [1.4, 2.0], [0.4, 2.6]]})
+    m = loop.run(scn, tmp_path)
+    assert m["stop_reason"] == "converged", m["message"]
+    assert m["final_error"]["position_m"] < 0.01 and m["final_error"]["heading_deg"] < 0.2
+    modes = {row.split(",")[9] for row in (tmp_path / "log.csv").read_text().splitlines()[1:]}
+    assert {"depth_e23", "stop"} <= modes
