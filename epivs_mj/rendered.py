@@ -40,7 +40,7 @@ from .geometry import TARGET, Pose
 from .measures import EPIPOLES_ONLY, pnp_pose, scale_error
 from .render_worker import RenderWorker
 from .scenario import Scenario, estimator_of
-from .sensing import Reading, SensingFailure, _zoom_shift, rms_distance
+from .sensing import Reading, SensingFailure, rms_distance, zoom_fields
 from .vision import Tracker, VisionParams, centred, detect_identified
 
 NAN = math.nan
@@ -272,7 +272,7 @@ class RenderedSensing:
             r = r.with_pose(pnp_pose(pattern_corners(layout(self.prm.layout))[self._i2.ids], self._i2.pts,
                                      self.needs.alpha_e))
         if self.needs.scale:
-            r = r._replace(scale23=scale_error(p2, p3), **_zoom_shift(p2, p3))
+            r = r._replace(scale23=scale_error(p2, p3), **zoom_fields(p2, p3))
         return r
 
     def store_aligned(self) -> None:

@@ -94,7 +94,6 @@ class Key(NamedTuple):
     index: int
     pose: Pose
     image: np.ndarray | None = None
-    file: str = ""
     odometry_m: float = math.nan
 
 
@@ -297,7 +296,7 @@ def load(folder: str | Path, images: bool) -> Route:
                     raise RouteError(f"{folder / e['image']}: missing or not an image")
                 img = cv2.cvtColor(bgr, cv2.COLOR_BGR2RGB)
             odo = e.get("odometry_m")
-            keys.append(Key(int(e.get("index", i)), _pose_of(e), img, e.get("image", ""),
+            keys.append(Key(int(e.get("index", i)), _pose_of(e), img,
                             float(odo) if odo is not None else math.nan))
         path = np.array([[p[0], p[1], 0.0] for p in doc.get("path", [])]).reshape(-1, 3)
         start = _pose_of(doc["start"])
@@ -313,10 +312,10 @@ def load(folder: str | Path, images: bool) -> Route:
 
 
 def blanked(key: Key) -> Key:
-    """``key`` with its view hidden (``faults.hidden_key``): a uniform grey image, and a pose
-    that the ideal sensings see nothing from (marked by ``image`` = the grey image)."""
+    """``key`` with its view hidden (``faults.hidden_key``, rendered sensing): a uniform grey
+    image, which shares no corner with any view."""
     img = np.full_like(key.image, 128) if key.image is not None else None
-    return key._replace(image=img, file="hidden")
+    return key._replace(image=img)
 
 
 def for_scenario(scn, out: Path | None = None) -> Route:

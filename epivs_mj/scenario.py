@@ -258,10 +258,10 @@ class RouteSpec:
                           "the key's view (shift23: the horizontal shift of the current image "
                           "against the key's with the scale removed, measures.zoom_shift)", gt=0.0,
                           le=100.0)
-    steer: str = _f("epipole", "the approach's w: epipole, -k_heading atan(e23 / alpha), toward the "
-                    "key's position (from F; converges on the taught path in the ideal sensings), "
-                    "or image, -k_heading atan(shift23 / alpha), toward the key's view (robust to "
-                    "noise, but a lateral offset stays)", choices=("epipole", "image"))
+    steer: str = _f("epipole", "the approach's w: epipole, -k_heading atan(e23 / alpha) toward the "
+                    "key's position while the key is far (zoom23 < -0.04), then toward its view "
+                    "as image does; image, -k_heading atan(shift23 / alpha) toward the key's view "
+                    "all along (a lateral offset stays)", choices=("epipole", "image"))
     approach_mps: float = _f(0.3, "the approach: the speed toward the key (m/s), slowing within "
                              "approach_scale of it", gt=0.0, le=1.2)
     approach_scale: float = _f(0.05, "the approach: v = approach_mps sat(-zoom23 / this) "

@@ -133,7 +133,7 @@ class Sensing(Protocol):
         image I3, NaN where it cannot be known (the arrival check of ``controller.stop_image_px``)."""
 
 
-def _zoom_shift(p2: np.ndarray, p3: np.ndarray) -> dict[str, float]:
+def zoom_fields(p2: np.ndarray, p3: np.ndarray) -> dict[str, float]:
     """``Reading`` fields zoom23, shift23 of matched I2, I3 points (``measures.zoom_shift``)."""
     zoom, shift = zoom_shift(p2, p3)
     return {"zoom23": zoom, "shift23": shift}
@@ -317,7 +317,7 @@ class PointsSensing:
             uv, vis = self._i2
             r = r.with_pose(pnp_pose(self.points[vis], uv[vis], self.needs.alpha_e))
         if self.needs.scale:
-            r = r._replace(scale23=scale_error(p2, p3), **_zoom_shift(p2, p3))
+            r = r._replace(scale23=scale_error(p2, p3), **zoom_fields(p2, p3))
         return r
 
     def store_aligned(self) -> None:
