@@ -52,7 +52,7 @@ from dm_env import specs  # noqa: E402
 
 from . import shipped  # noqa: E402
 from .controller import saturate  # noqa: E402
-from .geometry import Pose  # noqa: E402
+from .geometry import Pose, wrap_angle  # noqa: E402
 from .loop import make_plant, make_sensing  # noqa: E402
 from .plant_mujoco import MujocoPlant  # noqa: E402
 from .scenario import Scenario, ScenarioError, check_runnable, load  # noqa: E402
@@ -64,9 +64,6 @@ HEADING_WEIGHT = 1.0
 #: Order of the ``epipoles`` observation.
 EPIPOLES = ("e23", "e32", "e12", "e21", "e22ar", "e13", "e31")
 
-
-def _wrap(a: float) -> float:
-    return (a + math.pi) % (2.0 * math.pi) - math.pi
 
 
 class Physics(mujoco.Physics):
@@ -103,7 +100,7 @@ class Physics(mujoco.Physics):
 
     def heading_error(self) -> float:
         """|phi| wrapped to [0, pi] (rad)."""
-        return abs(_wrap(self.pose().phi))
+        return abs(wrap_angle(self.pose().phi))
 
     def steps(self) -> int:
         """Physics steps since ``set_start``."""

@@ -87,6 +87,11 @@ class Camera:
         return uv, visible
 
 
+def wrap_angle(a: float) -> float:
+    """``a`` (rad) wrapped to [-pi, pi)."""
+    return (a + math.pi) % (2.0 * math.pi) - math.pi
+
+
 def alpha_x(focal_mm: float, pixel_um: float) -> float:
     """alpha_x = f / pixel size in pixels, eq. (1)."""
     return focal_mm * 1e-3 / (pixel_um * 1e-6)

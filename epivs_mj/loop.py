@@ -29,7 +29,7 @@ import numpy as np
 from . import record
 from .controller import AlignedStartError, Gains
 from .faults import Occlusion, jittered_latency
-from .geometry import Pose
+from .geometry import Pose, wrap_angle
 from .laws import make_law, needs_of
 from .plant import Plant
 from .route import Route, RouteError, RouteLaw, TeachError, aim, distance_to_path, path_length
@@ -120,9 +120,6 @@ def divergence(dist: float, start_dist: float, closest: float, limits) -> str:
                 f"limits.diverge_rise_m = {limits.diverge_rise_m:g} m")
     return ""
 
-
-def _wrap(a: float) -> float:
-    return (a + math.pi) % (2.0 * math.pi) - math.pi
 
 
 class Run:
@@ -396,7 +393,7 @@ class _Stats:
         dx, dz = pose.x - last.x, pose.z - last.z
         step = math.hypot(dx, dz)
         self.path += step
-        mid = last.phi + 0.5 * _wrap(pose.phi - last.phi)
+        mid = last.phi + 0.5 * wrap_angle(pose.phi - last.phi)
         if -math.sin(mid) * dx + math.cos(mid) * dz < 0.0:
             self.reverse += step
 
@@ -422,7 +419,7 @@ class _Stats:
         p = self.pose
         goal = self.route.keys[-1].pose if self.route is not None else self.target
         pos = math.hypot(p.x - goal.x, p.z - goal.z)
-        head = abs(math.degrees(_wrap(p.phi - goal.phi)))
+        head = abs(math.degrees(wrap_angle(p.phi - goal.phi)))
         d0 = math.hypot(scn.start.x, scn.start.z) if self.route is None else path_length(
             self.route.path)
         out = {

@@ -63,7 +63,7 @@ from typing import NamedTuple
 import numpy as np
 
 from .controller import D_MIN, Command, EpipolarSMC, Gains
-from .geometry import Pose
+from .geometry import Pose, wrap_angle
 from .laws.becerra2011 import measured
 from .measures import Needs
 from .sensing import Reading
@@ -113,9 +113,6 @@ def heading_along(a: tuple[float, float], b: tuple[float, float]) -> float:
     return math.atan2(-(b[0] - a[0]), b[1] - a[1])
 
 
-def _wrap(a: float) -> float:
-    return (a + math.pi) % (2.0 * math.pi) - math.pi
-
 
 def distance_to_path(points: np.ndarray, path: np.ndarray) -> np.ndarray:
     """Distance (m) of each point (N, 2) to the polyline ``path`` (M, 2)."""
@@ -146,7 +143,7 @@ class Pursuit:
         """(v, w, done) for the robot at ``pose``."""
         a, b = self.q[self.leg], self.q[self.leg + 1]
         if self.turning:
-            err = _wrap(heading_along(b, self.q[self.leg + 2]) - pose.phi)
+            err = wrap_angle(heading_along(b, self.q[self.leg + 2]) - pose.phi)
             if abs(err) > math.radians(TURN_TOL_DEG):
                 return 0.0, max(-TURN_RATE, min(TURN_RATE, 2.0 * err)), False
             self.turning, self.leg = False, self.leg + 1
@@ -192,7 +189,7 @@ def teach(scn, images: bool, out: Path | None = None) -> Route:
         path = [start]
         keys: list[Key] = []
         last, since = start, 0.0
-        length = float(np.sum(np.linalg.norm(np.diff(drive.q, axis=0), axis=1)))
+        length = path_length(drive.q)
         budget = round((length / r.teach_speed_mps * 3.0 + 20.0 * len(wps) + 60.0) / (period * dt))
         turn = math.radians(r.key_turn_deg)
 
@@ -209,7 +206,7 @@ def teach(scn, images: bool, out: Path | None = None) -> Route:
             path.append(pose)
             if done:
                 break
-            if since >= r.key_spacing_m or abs(_wrap(pose.phi - last.phi)) >= turn:
+            if since >= r.key_spacing_m or abs(wrap_angle(pose.phi - last.phi)) >= turn:
                 take(pose, since)
                 last, since = pose, 0.0
         else:
@@ -233,7 +230,7 @@ def teach(scn, images: bool, out: Path | None = None) -> Route:
 
 
 def _pose_dict(p: Pose) -> dict:
-    return {"x_m": p.x, "z_m": p.z, "phi_deg": math.degrees(_wrap(p.phi))}
+    return {"x_m": p.x, "z_m": p.z, "phi_deg": math.degrees(wrap_angle(p.phi))}
 
 
 def _pose_of(d: dict) -> Pose:

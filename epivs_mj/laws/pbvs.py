@@ -29,15 +29,10 @@ import math
 from typing import NamedTuple
 
 from ..controller import Command, saturate
-from ..geometry import Pose, alpha_x
+from ..geometry import Pose, alpha_x, wrap_angle
 from ..measures import Needs
 from ..scenario import Scenario
 from ..sensing import Reading
-
-
-def wrap(a: float) -> float:
-    """Angle in [-pi, pi)."""
-    return (a + math.pi) % (2.0 * math.pi) - math.pi
 
 
 class Polar(NamedTuple):
@@ -51,7 +46,7 @@ class Polar(NamedTuple):
 def polar(p: Pose) -> Polar:
     """(e, alpha, theta) of the pose ``p`` about the target C3 = (0, 0, 0) (see the module)."""
     theta = math.atan2(p.x, -p.z)
-    return Polar(math.hypot(p.x, p.z), wrap(theta - p.phi), theta)
+    return Polar(math.hypot(p.x, p.z), wrap_angle(theta - p.phi), theta)
 
 
 def regulator(q: Polar, gamma: float, k: float, h: float) -> tuple[float, float]:
@@ -86,7 +81,7 @@ class Pbvs:
         if not all(map(math.isfinite, p)):
             return self._last._replace(mode="hold")
         q = polar(p)
-        if q.e < self.stop_m and abs(wrap(p.phi)) < self.stop_rad:
+        if q.e < self.stop_m and abs(wrap_angle(p.phi)) < self.stop_rad:
             return Command(0.0, 0.0, 0.0, 0.0, 1, "stop", math.nan, math.nan, stop=True)
         v, w = regulator(q, self.gamma, self.k, self.h)
         vs, ws = saturate(v, w, self.v_max, self.w_max)
