@@ -174,6 +174,18 @@ class Gains:
                                     ge=0.0, le=90.0)
     hold_decay: float = setting(0.5, "a period without usable epipoles repeats the last command "
                                 "times this (1 = hold it, 0 = stop)", ge=0.0, le=1.0)
+    distance_scale: str = setting("path", "with distances = triangle: belief (the triangle scaled by "
+                                  "d23_m as given) or path (d23_m raised to the commanded path over "
+                                  "the triangle's |C1 C2| / |C1 C3| once that ratio reaches "
+                                  "PATH_RATIO, when that is over PATH_MARGIN d23_m: every gain of the "
+                                  "law scales with the believed distance, so a start farther than "
+                                  "believed converges d23_m / d times slower)",
+                                  choices=("belief", "path"))
+    band_rate: float = setting(0.3, "in the singular band while e32 is off its reference, after "
+                               "distance_scale = path raised the distance: the bounded law's v of "
+                               "(16) is max(k_v, band_rate d23_e) up to v_max (1/s): there the robot "
+                               "can only drive along the line to C3 (0 = k_v, the paper)",
+                               ge=0.0, le=MAX_GAIN)
     aligned_tol_px: float = setting(1.0, "a start with |e31| below this is aligned with the target's "
                                     "optical axis (depth unobservable) (px)", ge=0.0)
 
@@ -228,7 +240,7 @@ _PAPER = dict(d23_m=10.0, d12_m=10.0, threshold_rad=0.03, escape_band=3.0, dista
               surface_hold=False, governor=False, rotate_first=False, saturation="curvature",
               boundary_px=0.0, stop_px=0.05, stop_heading_px=1.5, stop_periods=1, step2_entry="time",
               step2_early_periods=1, hold_decay=1.0, accel_max=0.0,
-              turn_first_deg=0.0, e23_switch_periods=1)
+              turn_first_deg=0.0, e23_switch_periods=1, distance_scale="belief", band_rate=0.0)
 PROFILE_DEFAULTS: dict[str, dict] = {
     "robust": {},
     "paper": _PAPER,
@@ -334,6 +346,26 @@ def saturate(v: float, w: float, v_max: float, w_max: float) -> tuple[float, flo
     return v / r, w / r
 
 
+#: distance_scale = path: the triangle's |C1 C2| / |C1 C3| at which the path is read (the robot
+#: has covered a fifth of the way: the ratio's error is a small fraction of it), and how far above
+#: d23_m the path's distance must be to replace it.
+PATH_RATIO = 0.2
+PATH_MARGIN = 1.25
+
+
+def path_scale(path_m: float, r12: float, d13_m: float) -> float:
+    """The believed |C1 C3| (m) after ``distance_scale = "path"``: the commanded path over the
+    triangle's ratio r12 = |C1 C2| / |C1 C3| (the path is at least the chord |C1 C2|, so this errs
+    long), when that exceeds ``PATH_MARGIN`` times the belief ``d13_m``; else the belief.
+
+    Only raised, never lowered: a believed distance longer than the true one (up to the 4x of a
+    1.2 m start under the 5 m default) is what the lab's studies measured converging; a shorter
+    one slows each gain of the law by d13_m / d, and lets the references of (18) run ahead of the
+    robot (far starts of the paper's region took up to 61 s with T = 16 s)."""
+    est = path_m / r12 if r12 > 0.0 else 0.0
+    return est if est > PATH_MARGIN * d13_m else d13_m
+
+
 #: Smallest believed distance of the triangle scaling (m).
 D_MIN = 0.05
 #: Periods of step 2 over which the noise of xi12, xi21 is estimated for the auto stop.
@@ -399,12 +431,17 @@ class EpipolarSMC:
         self._last = Command(0.0, 0.0, 0.0, 0.0, 1, "hold", 0.0, 0.0)
         self._t_now = self._t_cmd = 0.0  # the time of this period and of the last command
         self._d_last = (g.d23_m, g.d12_m)
+        self._path = 0.0  # the commanded path so far (m): the integral of |v| over the periods
+        self._d13 = g.d23_m  # the believed |C1 C3| (m), raised once by distance_scale = path
+        self._raised = False
+        self._scale_done = g.distance_scale != "path"
 
     # -- one period ------------------------------------------------------------------------------
 
     def __call__(self, t: float, m: Measured) -> Command:
         """The command for the period starting at time ``t`` (s) from the measured epipoles."""
         g = self.g
+        self._path += abs(self._last.v) * max(0.0, t - self._t_cmd)
         self._t_now = t
         t1 = self._tick(t)
         needed = (m.e23, m.e32) if self.step == 1 and t1 < g.T else (m.e12, m.e21)
@@ -513,7 +550,12 @@ class EpipolarSMC:
         if abs(a) < g.T_h:
             # Bounded law (16); b from the first row of (11) with the signed d23: -sign(d23) sin(a).
             b = sin_a if d23 < 0.0 else -sin_a
-            v = -g.k_v * sat_sign(s_t, g.boundary_px) * sat_sign(b, 0.0)
+            k_v = g.k_v
+            if self._raised and g.band_rate > 0.0 and abs(s_t) > g.boundary_px:
+                # Inside the band e32 cannot move: the robot drives along the line to C3, at a
+                # speed that scales with the believed distance (Gains.band_rate).
+                k_v = min(g.v_max, max(g.k_v, g.band_rate * abs(d23)))
+            v = -k_v * sat_sign(s_t, g.boundary_px) * sat_sign(b, 0.0)
             w = -g.k_w * sat_sign(s_c, g.boundary_px)
             return v, w, "bounded", e23d, e32d
         if g.saturation == "wheels":
@@ -530,12 +572,19 @@ class EpipolarSMC:
 
     def _distances(self, m: Measured) -> tuple[float, float]:
         """|d23_e|, |d12_e|: the constant beliefs, or with ``distances = "triangle"`` the belief
-        ``d23_m`` of the initial distance |C1 C3| scaled by the triangle's ratios (law of sines)."""
+        ``d23_m`` of the initial distance |C1 C3| scaled by the triangle's ratios (law of sines);
+        with ``distance_scale = "path"`` that belief is raised once to what the commanded path
+        shows (``path_scale``)."""
         g = self.g
         if g.distances == "triangle":
             r = triangle_ratios(self._e13, self._e31, m.e12, m.e32, g.alpha_e)
+            if r is not None and not self._scale_done and r[1] >= PATH_RATIO:
+                self._scale_done = True
+                d13 = path_scale(self._path, r[1], g.d23_m)
+                self._raised = d13 > g.d23_m
+                self._d13 = d13
             if r is not None:
-                self._d_last = (max(g.d23_m * r[0], D_MIN), max(g.d23_m * r[1], D_MIN))
+                self._d_last = (max(self._d13 * r[0], D_MIN), max(self._d13 * r[1], D_MIN))
             return self._d_last  # the initial belief until the triangle opens
         return g.d23_m, g.d12_m
 

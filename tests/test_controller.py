@@ -329,3 +329,25 @@ def test_one_lost_e23_does_not_latch_the_switch_of_eq22():
         ctl(g.T + 0.2, c.Measured(math.nan, math.nan, -50.0, -300.0))
         cmd = ctl(g.T + 0.3, c.Measured(2.0, 1.0, -50.0, -300.0))
         assert (cmd.mode == "depth_e21") == latched
+
+
+def test_path_scale_only_raises_the_belief():
+    """distance_scale = path: the commanded path over |C1 C2| / |C1 C3| replaces the belief only
+    when it is more than PATH_MARGIN times longer; a shorter one keeps the belief."""
+    assert c.path_scale(2.4, 0.2, 5.0) == pytest.approx(12.0)
+    assert c.path_scale(1.2, 0.2, 5.0) == 5.0  # 6 m: within the margin of 5 m
+    assert c.path_scale(0.4, 0.2, 5.0) == 5.0  # 2 m: never lowered
+    assert c.path_scale(1.0, 0.0, 5.0) == 5.0
+
+
+def test_a_far_start_converges_at_the_pace_of_its_true_distance():
+    """From (2.2, -11.74, 11.8 deg) of the paper's region, 5 m believed against 11.9 m: with the
+    belief alone step 1 runs its governed clock at a quarter speed while the robot crawls along
+    the line to C3 at k_v, and the run needs over 60 s (T = 16 s); with the distance raised by
+    the path it stops within 45 s, at the same millimetres."""
+    start = Pose(2.2, -11.74, math.radians(11.8))
+    slow = c.Gains(T_s=16.0, distance_scale="belief", band_rate=0.0).resolved(50.0)
+    final, cmds = closed_loop(start, slow, duration=60.0)
+    assert not cmds[-1].stop
+    final, cmds = closed_loop(start, c.Gains(T_s=16.0).resolved(50.0), duration=45.0)
+    assert cmds[-1].stop and math.hypot(final.x, final.z) < 0.005
