@@ -12,7 +12,7 @@ import json
 import math
 from collections.abc import Callable
 from pathlib import Path
-from typing import Any
+from typing import Any, NamedTuple
 
 import matplotlib
 
@@ -428,30 +428,56 @@ def _figure(nrows: int, height: float) -> tuple[Figure, list[Axes]]:
     return fig, list(axes)
 
 
-def make_plots(run_dir: Path, formats: tuple[str, ...] = ("png",)) -> list[Path]:
-    """Write the figures of the run in ``run_dir`` into ``run_dir/plots``; returns the paths written."""
-    run_dir = Path(run_dir)
-    r = RunLog(run_dir)
-    out = run_dir / "plots"
-    out.mkdir(parents=True, exist_ok=True)
-    specs: list[tuple[str, int, float, str, Callable[[list[Axes]], None]]] = [
-        ("path", 1, 7.0, "x-z path (Fig. 5)", lambda a: plot_path(r, a[0])),
-        ("state", 3, 7.0, "state (Fig. 6a)", lambda a: plot_state(r, a)),
-        ("velocities", 2, 5.5, "velocities (Fig. 6b)", lambda a: plot_velocities(r, a)),
-        ("epipoles_step1", 2, 5.5, "epipoles e23, e32 (Fig. 8d)", lambda a: plot_epipoles_step1(r, a)),
-        ("epipoles_step2", 3, 7.0, "step-2 epipoles (Fig. 8e)", lambda a: plot_epipoles_step2(r, a)),
-        ("features", 1, 4.5, "correspondences and inliers", lambda a: plot_features(r, a[0])),
-        ("timing", 1, 4.5, "stage costs per period", lambda a: plot_timing(r, a[0])),
+class FigureSpec(NamedTuple):
+    """One figure of :func:`make_plots`: its file name, rows of axes, height (in), title, drawer."""
+
+    name: str
+    nrows: int
+    height: float
+    what: str
+    draw: Callable[[list[Axes]], None]
+
+
+def figure_specs(r: RunLog) -> list[FigureSpec]:
+    """The figures of the run ``r``, in order (a route run's map replaces the path)."""
+    specs = [
+        FigureSpec("path", 1, 7.0, "x-z path (Fig. 5)", lambda a: plot_path(r, a[0])),
+        FigureSpec("state", 3, 7.0, "state (Fig. 6a)", lambda a: plot_state(r, a)),
+        FigureSpec("velocities", 2, 5.5, "velocities (Fig. 6b)", lambda a: plot_velocities(r, a)),
+        FigureSpec("epipoles_step1", 2, 5.5, "epipoles e23, e32 (Fig. 8d)",
+                   lambda a: plot_epipoles_step1(r, a)),
+        FigureSpec("epipoles_step2", 3, 7.0, "step-2 epipoles (Fig. 8e)",
+                   lambda a: plot_epipoles_step2(r, a)),
+        FigureSpec("features", 1, 4.5, "correspondences and inliers", lambda a: plot_features(r, a[0])),
+        FigureSpec("timing", 1, 4.5, "stage costs per period", lambda a: plot_timing(r, a[0])),
     ]
     if "key" in r.log:  # a route run: its map replaces the path to the one target
-        specs[0] = ("route", 1, 7.0, "route: taught and repeated", lambda a: plot_route(r, a[0]))
-    written: list[Path] = []
-    for name, nrows, height, what, draw in specs:
-        fig, axes = _figure(nrows, height)
-        draw(axes)
-        fig.suptitle(_title(r.metrics, run_dir, what), fontsize=10)
-        for fmt in formats:
-            path = out / f"{name}.{fmt.lstrip('.')}"
-            fig.savefig(path, format=fmt.lstrip("."), dpi=110)
-            written.append(path)
+        specs[0] = FigureSpec("route", 1, 7.0, "route: taught and repeated", lambda a: plot_route(r, a[0]))
+    return specs
+
+
+#: PNG zlib level: 1 encodes in about 60 % of the time of Pillow's default 6, files ~8 % larger.
+PNG_COMPRESS_LEVEL = 1
+
+
+def draw_figure(r: RunLog, spec: FigureSpec, formats: tuple[str, ...], out: Path) -> list[Path]:
+    """Draw one figure of ``r`` and save it in ``out`` once per format; returns the paths."""
+    fig, axes = _figure(spec.nrows, spec.height)
+    spec.draw(axes)
+    fig.suptitle(_title(r.metrics, r.dir, spec.what), fontsize=10)
+    written = []
+    for fmt in formats:
+        fmt = fmt.lstrip(".")
+        path = out / f"{spec.name}.{fmt}"
+        extra = {"pil_kwargs": {"compress_level": PNG_COMPRESS_LEVEL}} if fmt == "png" else {}
+        fig.savefig(path, format=fmt, dpi=110, **extra)
+        written.append(path)
     return written
+
+
+def make_plots(run_dir: Path, formats: tuple[str, ...] = ("png",)) -> list[Path]:
+    """Write the figures of the run in ``run_dir`` into ``run_dir/plots``; returns the paths written."""
+    r = RunLog(Path(run_dir))
+    out = r.dir / "plots"
+    out.mkdir(parents=True, exist_ok=True)
+    return [p for spec in figure_specs(r) for p in draw_figure(r, spec, formats, out)]
