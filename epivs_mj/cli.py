@@ -10,6 +10,7 @@ no traceback), 130 / 143 interrupted by SIGINT / SIGTERM.
 from __future__ import annotations
 
 import argparse
+import importlib
 import os
 import signal
 import sys
@@ -17,9 +18,9 @@ import textwrap
 import time
 from pathlib import Path
 
-from . import record, shipped
+from . import plot_worker, record, shipped
 from .route import RouteError
-from .scenario import ScenarioError, check_runnable, keys_markdown, load
+from .scenario import Scenario, ScenarioError, check_runnable, keys_markdown, load
 
 EXIT_CONVERGED, EXIT_NOT_CONVERGED, EXIT_BAD_INPUT = 0, 1, 2
 
@@ -49,15 +50,11 @@ class _Signals:
         return self.signum is not None
 
 
-def cmd_run(args: argparse.Namespace) -> int:
+def _run(scn: Scenario, out: Path, args: argparse.Namespace) -> tuple[dict, int | None]:
+    """The run itself, with its progress bar and signal handling; returns its metrics and the
+    signal that stopped it (None if none did)."""
     from .loop import run
 
-    path = shipped.resolve(args.scenario)
-    scn = load(path, args.set)
-    check_runnable(scn, path.name)
-    if args.video_fps is not None and not args.video_fps > 0.0:
-        raise BadInput(f"--video-fps: must be > 0, got {args.video_fps:g}")
-    out = record.prepare_out(args.out)
     video = out / "video.mp4" if args.video else None
     progress = None
     bar = None
@@ -70,15 +67,33 @@ def cmd_run(args: argparse.Namespace) -> int:
             bar.n = round(min(t, scn.duration_s), 1)
             bar.refresh() if int(t * 10) % 10 == 0 else None
 
-    t0 = time.perf_counter()
     with _Signals() as sig:
         metrics = run(scn, out, should_stop=sig, progress=progress, video=video, video_fps=args.video_fps)
     if bar is not None:
         bar.close()
-    if not args.no_plots and metrics["steps"] > 0:
-        from .plots import make_plots
+    return metrics, sig.signum
 
-        make_plots(out, tuple(args.plot_format or ["png"]))
+
+def cmd_run(args: argparse.Namespace) -> int:
+    path = shipped.resolve(args.scenario)
+    scn = load(path, args.set)
+    check_runnable(scn, path.name)
+    if args.video_fps is not None and not args.video_fps > 0.0:
+        raise BadInput(f"--video-fps: must be > 0, got {args.video_fps:g}")
+    out = record.prepare_out(args.out)
+    t0 = time.perf_counter()
+    # imports matplotlib while the run goes on, then draws the plots (epivs_mj.plot_worker)
+    plotter = None if args.no_plots else plot_worker.start()
+    try:
+        metrics, signum = _run(scn, out, args)
+    except BaseException:
+        if plotter is not None:
+            plotter.close(wait_s=0.0)
+        raise
+    if not args.no_plots and metrics["steps"] > 0:
+        plot_worker.plots_of(out, tuple(args.plot_format or ["png"]), plotter)
+    elif plotter is not None:  # the run ended before its first period: nothing to draw
+        plotter.close(wait_s=0.0)
     if metrics["stop_reason"] in ("too_few_features", "aligned_start", "degenerate_geometry") and \
             metrics["steps"] == 0:  # the start itself is unusable: bad input
         print(f"epivs-mj: error: {args.scenario}: {metrics['message']}", file=sys.stderr)
@@ -90,8 +105,8 @@ def cmd_run(args: argparse.Namespace) -> int:
               f"{fe['heading_deg']:.3f} deg, wall {time.perf_counter() - t0:.2f} s -> {out}")
     if metrics["stop_reason"] == "error":
         print(f"epivs-mj: run failed: {metrics['message']}", file=sys.stderr)
-    if sig.signum is not None:
-        return 128 + sig.signum
+    if signum is not None:
+        return 128 + signum
     return EXIT_CONVERGED if metrics["converged"] else EXIT_NOT_CONVERGED
 
 
@@ -122,9 +137,7 @@ def cmd_plot(args: argparse.Namespace) -> int:
     run_dir = Path(args.run_dir)
     if not (run_dir / "log.csv").is_file():
         raise BadInput(f"{run_dir}: no log.csv in this folder")
-    from .plots import make_plots
-
-    files = make_plots(run_dir, tuple(args.plot_format or ["png"]))
+    files = plot_worker.plots_of(run_dir, tuple(args.plot_format or ["png"]), plot_worker.start())
     print(f"{len(files)} plots in {run_dir / 'plots'}")
     return 0
 
@@ -168,9 +181,29 @@ def version() -> str:
         return __version__
 
 
-def build_parser() -> argparse.ArgumentParser:
+class _VersionAction(argparse.Action):
+    """``--version``, which looks the version up only when asked (importlib.metadata: ~20 ms)."""
+
+    def __init__(self, option_strings: list[str], dest: str = argparse.SUPPRESS,
+                 default: str = argparse.SUPPRESS, help: str = "show the version and exit") -> None:
+        super().__init__(option_strings, dest=dest, default=default, nargs=0, help=help)
+
+    def __call__(self, parser: argparse.ArgumentParser, namespace: argparse.Namespace,
+                 values: object, option_string: str | None = None) -> None:
+        print(f"{parser.prog} {version()}")
+        parser.exit()
+
+
+#: Commands defined here; the others (``MODULE_COMMANDS``) register from their own modules.
+OWN_COMMANDS = ("run", "teach", "plot", "keys", "check", "scenarios")
+MODULE_COMMANDS = ("sweep", "bench", "reproduce")
+
+
+def build_parser(argv: list[str] | None = None) -> argparse.ArgumentParser:
+    """The parser of every command; for ``argv`` naming one of ``OWN_COMMANDS``, without the
+    modules of the others (their imports: ~35 ms before a run starts)."""
     p = argparse.ArgumentParser(prog="epivs-mj", description=__doc__.splitlines()[0])
-    p.add_argument("--version", action="version", version=f"%(prog)s {version()}")
+    p.add_argument("--version", action=_VersionAction)
     sub = p.add_subparsers(dest="command", required=True)
 
     r = sub.add_parser("run", help="run one scenario headless")
@@ -211,16 +244,16 @@ def build_parser() -> argparse.ArgumentParser:
     sc = sub.add_parser("scenarios", help="list the shipped scenarios and sweeps")
     sc.set_defaults(func=cmd_scenarios)
 
-    from . import bench, reproduce, sweep
-
-    sweep.add_parser(sub)
-    bench.add_parser(sub)
-    reproduce.add_parser(sub)
+    command = next((a for a in argv or () if not a.startswith("-")), None)
+    if command not in OWN_COMMANDS:  # a module's command, a typo, or --help: all of them
+        for name in MODULE_COMMANDS:
+            importlib.import_module(f"{__package__}.{name}").add_parser(sub)
     return p
 
 
 def main(argv: list[str] | None = None) -> int:
-    parser = build_parser()
+    argv = sys.argv[1:] if argv is None else argv
+    parser = build_parser(argv)
     args = parser.parse_args(argv)
     try:
         return args.func(args)

@@ -1,0 +1,114 @@
+"""The plot worker (epivs_mj.plot_worker): the same figures as make_plots, in two processes, and a
+run that keeps its records and its plots when the worker fails."""
+
+from __future__ import annotations
+
+import os
+import shutil
+import signal
+from pathlib import Path
+
+import pytest
+from conftest import SCENARIOS
+
+from epivs_mj import loop, plot_worker, scenario
+from epivs_mj.cli import main as cli_main
+from epivs_mj.plots import PLOT_NAMES
+
+
+@pytest.fixture(scope="module")
+def run_dir(tmp_path_factory: pytest.TempPathFactory) -> Path:
+    """A finished fig5_case1_direct run (exact sensing, kinematic plant), without plots."""
+    out = tmp_path_factory.mktemp("worker_run")
+    loop.run(scenario.load(SCENARIOS / "paper" / "fig5_case1_direct.toml"), out)
+    return out
+
+
+def _copy(run_dir: Path, dest: Path) -> Path:
+    shutil.copytree(run_dir, dest, ignore=shutil.ignore_patterns("plots"))
+    return dest
+
+
+def _expected(run: Path, fmt: str = "png") -> list[Path]:
+    return [run / "plots" / f"{n}.{fmt}" for n in PLOT_NAMES]
+
+
+@pytest.mark.parametrize("jobs", [1, 2])
+def test_draw_split_writes_what_make_plots_writes(run_dir: Path, tmp_path: Path, jobs: int) -> None:
+    run = _copy(run_dir, tmp_path / "r")
+    paths = plot_worker.draw_split(run, ("png", "svg"), jobs=jobs)
+    want = [run / "plots" / f"{n}.{f}" for n in PLOT_NAMES for f in ("png", "svg")]
+    assert paths == want
+    assert all(p.stat().st_size > 1000 for p in paths)
+
+
+def test_worker_draws_and_leaves(run_dir: Path, tmp_path: Path) -> None:
+    run = _copy(run_dir, tmp_path / "r")
+    worker = plot_worker.PlotWorker()
+    try:
+        assert worker.draw(run) == _expected(run)
+    finally:
+        worker.close()
+    assert worker._proc.poll() == 0
+    assert all(p.is_file() for p in _expected(run))
+
+
+def test_a_dead_worker_means_plots_drawn_here(run_dir: Path, tmp_path: Path,
+                                              capsys: pytest.CaptureFixture[str]) -> None:
+    run = _copy(run_dir, tmp_path / "r")
+    worker = plot_worker.PlotWorker()
+    os.kill(worker.pid, signal.SIGKILL)
+    worker._proc.wait(10.0)
+    assert plot_worker.plots_of(run, ("png",), worker) == _expected(run)
+    assert "drawing in this process" in capsys.readouterr().err
+    assert all(p.is_file() for p in _expected(run))
+
+
+def test_a_worker_error_is_reported_not_raised(tmp_path: Path, capsys: pytest.CaptureFixture[str]) -> None:
+    (tmp_path / "plots").write_text("a file where the folder goes")
+    worker = plot_worker.PlotWorker()
+    try:
+        assert worker.draw(tmp_path) is None  # drawn in-process instead (which raises here)
+    finally:
+        worker.close()
+    assert "plot worker: FileExistsError" in capsys.readouterr().err
+    assert worker._proc.poll() == 0
+
+
+def test_no_worker_where_matplotlib_is_imported_or_switched_off(monkeypatch: pytest.MonkeyPatch) -> None:
+    import epivs_mj.plots  # noqa: F401 - imported: drawing here costs no import
+
+    assert plot_worker.start() is None
+    monkeypatch.delitem(__import__("sys").modules, "epivs_mj.plots")
+    monkeypatch.setenv("EPIVS_MJ_PLOT_WORKER", "0")
+    assert plot_worker.start() is None
+
+
+def test_run_without_plots_starts_no_worker(tmp_path: Path, monkeypatch: pytest.MonkeyPatch) -> None:
+    def refuse() -> None:
+        raise AssertionError("a plot worker was started")
+
+    monkeypatch.setattr(plot_worker, "start", refuse)
+    rc = cli_main(["run", str(SCENARIOS / "paper" / "fig5_case1_direct.toml"), "--out",
+                   str(tmp_path / "r"), "--quiet", "--no-plots"])
+    assert rc == 0 and not (tmp_path / "r" / "plots").exists()
+
+
+def test_cli_run_and_plot_write_every_figure(cli, tmp_path: Path) -> None:
+    run = tmp_path / "r"
+    r = cli("run", str(SCENARIOS / "paper" / "fig5_case1_direct.toml"), "--out", str(run), "--quiet")
+    assert r.returncode == 0 and r.stderr == "", r.stderr
+    assert sorted(p.name for p in (run / "plots").iterdir()) == sorted(f"{n}.png" for n in PLOT_NAMES)
+    shutil.rmtree(run / "plots")
+    r = cli("plot", str(run))
+    assert r.returncode == 0 and r.stdout.startswith(f"{len(PLOT_NAMES)} plots"), r.stderr
+    assert all(p.is_file() for p in _expected(run))
+
+
+def test_a_rendered_run_with_its_render_worker_ends_with_plots(cli, tmp_path: Path,
+                                                               render_backend: str) -> None:
+    """Two helper processes at once (render worker, plot worker): the run ends, plots and all."""
+    run = tmp_path / "r"
+    r = cli("run", "lab_direct", "--out", str(run), "--quiet", "--set", "duration_s=0.5", timeout=300)
+    assert r.returncode in (0, 1) and r.stderr == "", r.stderr
+    assert all(p.is_file() for p in _expected(run))
