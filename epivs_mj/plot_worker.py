@@ -1,10 +1,11 @@
 """A plot worker: a process that imports matplotlib while a run goes on, then draws its figures.
 
 Importing matplotlib costs about half a second of CPU and the figures about one second; neither
-needs the control loop. ``PlotWorker`` starts a Python process that imports ``epivs_mj.plots`` and
-waits; ``draw(run_dir)``, once the run folder is complete, has it draw the figures of
-:func:`epivs_mj.plots.make_plots` in two processes (it forks once: the worker has no threads, its
-BLAS is pinned to one) that take the figures one by one from a shared queue.
+needs the control loop. ``PlotWorker`` starts a Python process that imports ``epivs_mj.plots``,
+makes the empty figures and waits; ``draw(run_dir)``, once the run folder is complete, has it
+draw the figures of :func:`epivs_mj.plots.make_plots` in two processes (it forks once: the
+worker has no threads, its BLAS is pinned to one) that take the figures one by one from a shared
+queue.
 
 It is a plain ``subprocess`` speaking JSON lines on its stdin / stdout, not a ``multiprocessing``
 process: one of those would inherit the resource tracker's pipe of a render worker started before
@@ -41,9 +42,11 @@ _ONE_THREAD = {k: "1" for k in ("OPENBLAS_NUM_THREADS", "OMP_NUM_THREADS", "MKL_
 _BOOT = "import sys; sys.path.insert(0, sys.argv[1]); from epivs_mj.plot_worker import main; main()"
 
 
-def draw_split(run_dir: Path, formats: tuple[str, ...] = ("png",), jobs: int = JOBS) -> list[Path]:
-    """``make_plots`` in ``jobs`` processes (this one and ``jobs - 1`` forks); the figures of a
-    fork that failed are drawn here. Only for a process without threads (a fork copies one)."""
+def draw_split(run_dir: Path, formats: tuple[str, ...] = ("png",), jobs: int = JOBS,
+               blanks: dict | None = None) -> list[Path]:
+    """``make_plots`` in ``jobs`` processes (this one and ``jobs - 1`` forks), into the figures
+    of ``blanks`` (``plots.blank_figures``) while they last; the figures of a fork that failed are
+    drawn here. Only for a process without threads (a fork copies one)."""
     from .plots import RunLog, draw_figure, figure_specs
 
     r = RunLog(Path(run_dir))
@@ -51,9 +54,15 @@ def draw_split(run_dir: Path, formats: tuple[str, ...] = ("png",), jobs: int = J
     out.mkdir(parents=True, exist_ok=True)
     specs = figure_specs(r)
     paths = [out / f"{s.name}.{fmt.lstrip('.')}" for s in specs for fmt in formats]
+    blanks = blanks or {}
+
+    def draw(i: int) -> None:
+        pool = blanks.get((specs[i].nrows, specs[i].height))
+        draw_figure(r, specs[i], formats, out, pool.pop() if pool else None)
+
     if jobs < 2 or not hasattr(os, "fork"):
-        for spec in specs:
-            draw_figure(r, spec, formats, out)
+        for i in range(len(specs)):
+            draw(i)
         return paths
     rfd, wfd = os.pipe()  # the queue: one byte per figure, the ones with more axes first
     os.write(wfd, bytes(sorted(range(len(specs)), key=lambda i: -specs[i].nrows)))
@@ -62,7 +71,7 @@ def draw_split(run_dir: Path, formats: tuple[str, ...] = ("png",), jobs: int = J
     def share() -> list[int]:
         done = []
         while b := os.read(rfd, 1):  # a read of one byte from a pipe is atomic
-            draw_figure(r, specs[b[0]], formats, out)
+            draw(b[0])
             done.append(b[0])
         return done
 
@@ -85,9 +94,9 @@ def draw_split(run_dir: Path, formats: tuple[str, ...] = ("png",), jobs: int = J
         os.close(rfd)
         failed = [pid for pid in kids if os.waitpid(pid, 0)[1] != 0]
     if failed:  # a fork died: whatever it took is drawn again here (the rest is on disk)
-        for i, spec in enumerate(specs):
+        for i in range(len(specs)):
             if i not in mine:
-                draw_figure(r, spec, formats, out)
+                draw(i)
     return paths
 
 
@@ -111,8 +120,11 @@ def main() -> None:
     reply = os.fdopen(os.dup(1), "w")
     os.dup2(2, 1)  # whatever else prints goes to stderr, not into the replies
     error = ""
-    try:
-        from . import plots  # noqa: F401 - the import is the point: it overlaps the run
+    blanks = None
+    try:  # what overlaps the run: the import, and the figures before anything is drawn
+        from . import plots
+
+        blanks = plots.blank_figures()
     except Exception as exc:  # noqa: BLE001 - reported to the parent as one line
         error = f"{type(exc).__name__}: {exc}"
     for line in sys.stdin:
@@ -121,7 +133,8 @@ def main() -> None:
                 raise RuntimeError(error)
             msg = json.loads(line)
             _renice(base)
-            answer = {"done": [str(p) for p in draw_split(Path(msg["draw"]), tuple(msg["formats"]))]}
+            paths = draw_split(Path(msg["draw"]), tuple(msg["formats"]), blanks=blanks)
+            answer = {"done": [str(p) for p in paths]}
         except Exception as exc:  # noqa: BLE001
             answer = {"error": f"{type(exc).__name__}: {exc}"}
         reply.write(json.dumps(answer) + "\n")

@@ -435,35 +435,51 @@ class FigureSpec(NamedTuple):
     nrows: int
     height: float
     what: str
-    draw: Callable[[list[Axes]], None]
+    draw: Callable[[RunLog, list[Axes]], None]
+
+
+#: The figures of :func:`make_plots`, in order.
+FIGURES = (
+    FigureSpec("path", 1, 7.0, "x-z path (Fig. 5)", lambda r, a: plot_path(r, a[0])),
+    FigureSpec("state", 3, 7.0, "state (Fig. 6a)", plot_state),
+    FigureSpec("velocities", 2, 5.5, "velocities (Fig. 6b)", plot_velocities),
+    FigureSpec("epipoles_step1", 2, 5.5, "epipoles e23, e32 (Fig. 8d)", plot_epipoles_step1),
+    FigureSpec("epipoles_step2", 3, 7.0, "step-2 epipoles (Fig. 8e)", plot_epipoles_step2),
+    FigureSpec("features", 1, 4.5, "correspondences and inliers", lambda r, a: plot_features(r, a[0])),
+    FigureSpec("timing", 1, 4.5, "stage costs per period", lambda r, a: plot_timing(r, a[0])),
+)
+#: A route run's map, in place of ``path``.
+ROUTE_FIGURE = FigureSpec("route", 1, 7.0, "route: taught and repeated", lambda r, a: plot_route(r, a[0]))
 
 
 def figure_specs(r: RunLog) -> list[FigureSpec]:
     """The figures of the run ``r``, in order (a route run's map replaces the path)."""
-    specs = [
-        FigureSpec("path", 1, 7.0, "x-z path (Fig. 5)", lambda a: plot_path(r, a[0])),
-        FigureSpec("state", 3, 7.0, "state (Fig. 6a)", lambda a: plot_state(r, a)),
-        FigureSpec("velocities", 2, 5.5, "velocities (Fig. 6b)", lambda a: plot_velocities(r, a)),
-        FigureSpec("epipoles_step1", 2, 5.5, "epipoles e23, e32 (Fig. 8d)",
-                   lambda a: plot_epipoles_step1(r, a)),
-        FigureSpec("epipoles_step2", 3, 7.0, "step-2 epipoles (Fig. 8e)",
-                   lambda a: plot_epipoles_step2(r, a)),
-        FigureSpec("features", 1, 4.5, "correspondences and inliers", lambda a: plot_features(r, a[0])),
-        FigureSpec("timing", 1, 4.5, "stage costs per period", lambda a: plot_timing(r, a[0])),
-    ]
-    if "key" in r.log:  # a route run: its map replaces the path to the one target
-        specs[0] = FigureSpec("route", 1, 7.0, "route: taught and repeated", lambda a: plot_route(r, a[0]))
-    return specs
+    return [ROUTE_FIGURE, *FIGURES[1:]] if "key" in r.log else list(FIGURES)
+
+
+#: A figure and its axes, before anything is drawn.
+Blank = tuple[Figure, list[Axes]]
+
+
+def blank_figures() -> dict[tuple[int, float], list[Blank]]:
+    """One empty figure for each of ``FIGURES``, by (rows, height): made before the run ends, they
+    are ~15 % of the figures' cost that need not wait for it (``draw_figure(blank=...)``)."""
+    blanks: dict[tuple[int, float], list[Blank]] = {}
+    for spec in FIGURES:
+        blanks.setdefault((spec.nrows, spec.height), []).append(_figure(spec.nrows, spec.height))
+    return blanks
 
 
 #: PNG zlib level: 1 encodes in about 60 % of the time of Pillow's default 6, files ~8 % larger.
 PNG_COMPRESS_LEVEL = 1
 
 
-def draw_figure(r: RunLog, spec: FigureSpec, formats: tuple[str, ...], out: Path) -> list[Path]:
-    """Draw one figure of ``r`` and save it in ``out`` once per format; returns the paths."""
-    fig, axes = _figure(spec.nrows, spec.height)
-    spec.draw(axes)
+def draw_figure(r: RunLog, spec: FigureSpec, formats: tuple[str, ...], out: Path,
+                blank: Blank | None = None) -> list[Path]:
+    """Draw one figure of ``r`` (into ``blank``, an unused figure of its shape, if given) and save it
+    in ``out`` once per format; returns the paths."""
+    fig, axes = blank or _figure(spec.nrows, spec.height)
+    spec.draw(r, axes)
     fig.suptitle(_title(r.metrics, r.dir, spec.what), fontsize=10)
     written = []
     for fmt in formats:

@@ -42,6 +42,17 @@ def test_draw_split_writes_what_make_plots_writes(run_dir: Path, tmp_path: Path,
     assert all(p.stat().st_size > 1000 for p in paths)
 
 
+def test_blank_figures_are_used_and_match_the_names(run_dir: Path, tmp_path: Path) -> None:
+    from epivs_mj import plots
+
+    assert tuple(s.name for s in plots.FIGURES) == PLOT_NAMES
+    blanks = plots.blank_figures()
+    assert sum(map(len, blanks.values())) == len(PLOT_NAMES)
+    run = _copy(run_dir, tmp_path / "r")
+    assert plot_worker.draw_split(run, jobs=1, blanks=blanks) == _expected(run)
+    assert not any(blanks.values())  # every one drawn into
+
+
 def test_worker_draws_and_leaves(run_dir: Path, tmp_path: Path) -> None:
     run = _copy(run_dir, tmp_path / "r")
     worker = plot_worker.PlotWorker()
