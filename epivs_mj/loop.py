@@ -23,6 +23,7 @@ import time
 from collections import deque
 from collections.abc import Callable
 from pathlib import Path
+from typing import TYPE_CHECKING
 
 import numpy as np
 
@@ -36,6 +37,9 @@ from .route import Route, RouteError, RouteLaw, TeachError, aim, distance_to_pat
 from .route import for_scenario as route_of
 from .scenario import Scenario, dumps, estimator_of
 from .sensing import ExactSensing, PointsSensing, Reading, Sensing, SensingFailure, paper_points
+
+if TYPE_CHECKING:
+    from .render_worker import RenderWorker
 
 #: Consecutive periods without a usable epipole before the run stops with ``invalid_epipole``.
 MAX_HOLD_S = 1.0
@@ -71,8 +75,10 @@ def point_cloud(scn: Scenario) -> np.ndarray:
     return pattern_corners(layout(scn.scene))
 
 
-def make_sensing(scn: Scenario, plant: Plant, rng: np.random.Generator) -> Sensing:
-    """The sensing the scenario names."""
+def make_sensing(scn: Scenario, plant: Plant, rng: np.random.Generator,
+                 worker: RenderWorker | None | str = "auto") -> Sensing:
+    """The sensing the scenario names; a rendered one with ``worker`` (``"auto"``: started here,
+    ``render_worker.for_scenario``), which it owns from now on."""
     cam = scn.camera.camera
     if scn.sensing == "exact":
         want = scn.controller.stop_image_px > 0.0 or needs_of(scn).scale or scn.route.active
@@ -82,9 +88,10 @@ def make_sensing(scn: Scenario, plant: Plant, rng: np.random.Generator) -> Sensi
         est = estimator_of(scn) if scn.vision.estimator in ("auto", "planar") else "8point"
         return PointsSensing(cam, point_cloud(scn), scn.camera.noise_px, rng, method=est,
                              alpha_e=scn.controller.alpha_e)
-    from .render_worker import for_scenario
+    if worker == "auto":
+        from .render_worker import for_scenario
 
-    worker = for_scenario(scn, plant.timestep)  # first: it starts while the vision imports
+        worker = for_scenario(scn, plant.timestep)  # first: it starts while the vision imports
     try:
         from .rendered import RenderedSensing
 
@@ -93,6 +100,16 @@ def make_sensing(scn: Scenario, plant: Plant, rng: np.random.Generator) -> Sensi
         if worker is not None:
             worker.close()
         raise
+
+
+def _render_worker(scn: Scenario) -> RenderWorker | None | str:
+    """A rendered scenario's render worker (``render_worker.for_scenario``, started now), else
+    ``"auto"`` (``make_sensing`` decides)."""
+    if scn.sensing != "rendered":
+        return "auto"
+    from .render_worker import for_scenario
+
+    return for_scenario(scn, scn.sim.timestep_s)
 
 
 def _advance(plant: Plant, pending: deque[tuple[int, float, float]], k: int, end: int) -> int:
@@ -135,6 +152,7 @@ class Run:
         self.video_path, self.video_fps = video, video_fps  # epivs_mj.video.RunVideo, if wanted
         self.video = None
         self.sensing: Sensing | None = None
+        self._worker: RenderWorker | None | str = "auto"
         self.rows = 0
 
     def execute(self) -> dict:
@@ -149,6 +167,9 @@ class Run:
         plant = None
         reason, message = "error", ""
         try:
+            # a rendered run's render worker first: its start (~0.6 s) is what the first period
+            # waits for, and it goes on while this process builds the plant and imports the vision
+            self._worker = _render_worker(scn)
             rng = np.random.default_rng(scn.seed)
             plant = make_plant(scn)
             reason, message = self._loop(plant, rng, log, stats)
@@ -172,6 +193,8 @@ class Run:
                 self.video.close(f"{reason}: {message}")
             if hasattr(self.sensing, "close"):  # a render worker, when there is one
                 self.sensing.close()
+            elif self._worker not in (None, "auto"):  # the run ended before its sensing took it
+                self._worker.close()
             if plant is not None:
                 plant.close()
         metrics = stats.metrics(scn, reason, message, time.perf_counter() - wall0)
@@ -195,7 +218,7 @@ class Run:
         plant.reset(start)
         stats.pose = start
         stats.travel(start)
-        sensing = self.sensing = make_sensing(scn, plant, rng)
+        sensing = self.sensing = make_sensing(scn, plant, rng, self._worker)
         f = scn.faults
         occ = Occlusion(f.occlusion_box, f.occlusion_window_s, scn.camera.width, scn.camera.height)
         sensing.occlusion = plant.occlusion = None if occ.empty else occ
