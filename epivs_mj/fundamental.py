@@ -100,17 +100,23 @@ def _sampson(F: np.ndarray, xa: np.ndarray, xb: np.ndarray) -> np.ndarray:
 
 
 def _rotation(r: np.ndarray) -> np.ndarray:
-    """Rotation matrix of a rotation vector (3,) (Rodrigues' formula)."""
-    theta = math.sqrt(float(r @ r))
-    k = np.array([[0.0, -r[2], r[1]], [r[2], 0.0, -r[0]], [-r[1], r[0], 0.0]])
+    """Rotation matrix of a rotation vector (3,) (Rodrigues' formula,
+    R = cos t I + sin t / t [r]x + (1 - cos t) / t^2 r r^T)."""
+    x, y, z = float(r[0]), float(r[1]), float(r[2])
+    t2 = x * x + y * y + z * z
+    theta = math.sqrt(t2)
     if theta < 1e-12:
-        return np.eye(3) + k
-    return np.eye(3) + math.sin(theta) / theta * k + (1.0 - math.cos(theta)) / theta**2 * (k @ k)
+        return np.array([[1.0, -z, y], [z, 1.0, -x], [-y, x, 1.0]])
+    c, a, b = math.cos(theta), math.sin(theta) / theta, (1.0 - math.cos(theta)) / t2
+    return np.array([[c + b * x * x, b * x * y - a * z, b * x * z + a * y],
+                     [b * x * y + a * z, c + b * y * y, b * y * z - a * x],
+                     [b * x * z - a * y, b * y * z + a * x, c + b * z * z]])
 
 
 #: Generators of rotations about x, y, z: d R(r) / d r_k at r = 0.
 _GENERATORS = np.array([[[0, 0, 0], [0, 0, -1], [0, 1, 0]], [[0, 0, 1], [0, 0, 0], [-1, 0, 0]],
                         [[0, -1, 0], [1, 0, 0], [0, 0, 0]]], dtype=float)
+_E22 = np.diag([0.0, 1.0, 0.0])
 
 
 def refine_sampson(F: np.ndarray, pa: np.ndarray, pb: np.ndarray) -> np.ndarray:
@@ -120,56 +126,74 @@ def refine_sampson(F: np.ndarray, pa: np.ndarray, pb: np.ndarray) -> np.ndarray:
     parameters: a rotation vector for each, and s), in Hartley-normalised coordinates. Damped
     Gauss-Newton from ``F``, each step taken about the current (U, s, V), so that the derivative of F
     is exact and closed-form there (U G_k D V^T, U D G_k^T V^T, U E_22 V^T for the generators G_k),
-    times the analytic derivative of the Sampson error with respect to F."""
+    times the analytic derivative of the Sampson error with respect to F. Each step solves the 7x7
+    normal equations J^T J d = -J^T r, formed through the 9x9 Gram matrix of d(Sampson) / dF."""
     Ta, qa = hartley_normalise(pa)
     Tb, qb = hartley_normalise(pb)
     G = np.linalg.inv(Tb).T @ F @ np.linalg.inv(Ta)
     U, S, Vt = np.linalg.svd(G)
     U, V = U * np.sign(np.linalg.det(U)), Vt.T * np.sign(np.linalg.det(Vt))
-    s = S[1] / S[0]
-    xa, xb = homogeneous(qa), homogeneous(qb)
-    outer = (xb[:, :, None] * xa[:, None, :]).reshape(-1, 9)  # d(x_b^T F x_a) / dF, row-major
-    e22 = np.diag([0.0, 1.0, 0.0])
-
-    def make(U: np.ndarray, s: float, V: np.ndarray) -> np.ndarray:
-        return (U * np.array([1.0, s, 0.0])) @ V.T
-
-    def jac(U: np.ndarray, s: float, V: np.ndarray) -> np.ndarray:
-        """d(Sampson) / d(step) at step 0: d(Sampson) / dF (N x 9) @ dF / d(step) (9 x 7)."""
-        D = np.diag([1.0, s, 0.0])
-        f0 = make(U, s, V)
-        dfdx = np.concatenate((U @ _GENERATORS @ D @ V.T,
-                               U @ D @ np.swapaxes(_GENERATORS, 1, 2) @ V.T,
-                               (U @ e22 @ V.T)[None])).reshape(7, 9).T
-        fa, fb = xa @ f0.T, xb @ f0  # F x_a, F^T x_b
-        e = np.einsum("ij,ij->i", xb, fa)
-        g = fa[:, 0] ** 2 + fa[:, 1] ** 2 + fb[:, 0] ** 2 + fb[:, 1] ** 2
-        dg = np.zeros((len(e), 3, 3))  # dg / dF_ij
-        dg[:, :2, :] = 2.0 * fa[:, :2, None] * xa[:, None, :]
-        dg[:, :, :2] += 2.0 * xb[:, :, None] * fb[:, None, :2]
-        dr = outer / np.sqrt(g)[:, None] - (e / (2.0 * g**1.5))[:, None] * dg.reshape(-1, 9)
-        return dr @ dfdx
-
+    xa, xb = homogeneous_t(qa), homogeneous_t(qb)  # (3, N): the products below run along N
     # Gauss-Newton from a good start (the 8-point fit of the inliers): a few steps, each kept only
     # if it lowers the cost (then halved, at most 4 times).
-    r = _sampson(make(U, s, V), xa, xb)
-    cost = float(r @ r)
+    at = _SampsonAt(U, S[1] / S[0], V, xa, xb)
     for _ in range(GN_ITERATIONS):
-        step = np.linalg.lstsq(jac(U, s, V), -r, rcond=None)[0]
+        step = at.step()
         for _ in range(5):
-            U1, V1, s1 = U @ _rotation(step[:3]), V @ _rotation(step[3:6]), s + step[6]
-            r1 = _sampson(make(U1, s1, V1), xa, xb)
-            if float(r1 @ r1) < cost:
+            trial = _SampsonAt(at.U @ _rotation(step[:3]), at.s + step[6],
+                               at.V @ _rotation(step[3:6]), xa, xb)
+            if trial.cost < at.cost:
                 break
             step = 0.5 * step
         else:
             break
-        converged = cost - float(r1 @ r1) < CONVERGED * cost
-        U, V, s, r, cost = U1, V1, s1, r1, float(r1 @ r1)
+        converged = at.cost - trial.cost < CONVERGED * at.cost
+        at = trial
         if converged:
             break
-    out = Tb.T @ make(U, s, V) @ Ta
+    out = Tb.T @ at.F @ Ta
     return out / np.linalg.norm(out)
+
+
+class _SampsonAt:
+    """The Sampson residuals r (N,) of normalised homogeneous points (3, N) at
+    F = U diag(1, s, 0) V^T, their cost r^T r, and the Gauss-Newton step about (U, s, V)."""
+
+    __slots__ = ("U", "s", "V", "F", "xa", "xb", "fa", "fb", "e", "g", "r", "cost")
+
+    def __init__(self, U: np.ndarray, s: float, V: np.ndarray, xa: np.ndarray, xb: np.ndarray):
+        self.U, self.s, self.V, self.xa, self.xb = U, s, V, xa, xb
+        self.F = (U * np.array([1.0, s, 0.0])) @ V.T
+        self.fa, self.fb = self.F @ xa, self.F.T @ xb  # columns F x_a, F^T x_b
+        self.e = np.einsum("ij,ij->j", xb, self.fa)  # x_b^T F x_a
+        fa, fb = self.fa, self.fb
+        self.g = fa[0] * fa[0] + fa[1] * fa[1] + fb[0] * fb[0] + fb[1] * fb[1]
+        self.r = self.e / np.sqrt(self.g)
+        self.cost = float(self.r @ self.r)
+
+    def step(self) -> np.ndarray:
+        """The Gauss-Newton step (7,) (rotation vectors of U and V, then s) from the normal
+        equations (least squares where they are singular).
+
+        d(Sampson) / dF = (dE - e / (2 g) dg) / sqrt(g), with dE = x_b x_a^T and
+        dg = 2 [F x_a]_{1,2} x_a^T + 2 x_b [F^T x_b]_{1,2}^T (the first two rows, resp. columns)."""
+        d = np.array([1.0, self.s, 0.0])
+        dfdx = self.U @ np.concatenate((_GENERATORS * d, d[:, None] * np.swapaxes(_GENERATORS, 1, 2),
+                                        _E22[None])) @ self.V.T  # (7, 3, 3): dF / d(step_k)
+        xa, xb, n = self.xa, self.xb, len(self.e)
+        k2 = self.e / self.g  # 2 * e / (2 g)
+        a = xb.copy()
+        a[:2] -= k2 * self.fa[:2]
+        dr = a[:, None, :] * xa[None, :, :]  # (3, 3, N)
+        dr[:, :2] -= k2 * xb[:, None, :] * self.fb[None, :2]
+        dr = dr.reshape(9, n) * (1.0 / np.sqrt(self.g))  # d(Sampson_n) / dF_ij, row-major
+        dfdx = dfdx.reshape(7, 9)
+        A = dfdx @ (dr @ dr.T) @ dfdx.T
+        b = dfdx @ (dr @ self.r)
+        try:
+            return np.linalg.solve(A, -b)
+        except np.linalg.LinAlgError:
+            return np.linalg.lstsq((dfdx @ dr).T, -self.r, rcond=None)[0]
 
 
 #: ``homography_rms`` fits at most this many correspondences (an even stride through them): the
