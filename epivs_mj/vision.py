@@ -131,22 +131,34 @@ def classify(samples: np.ndarray,
     The gain of a colour is the least-squares one, clipped to [min_gain, max_gain]; black (a zero
     vector) has none (NaN) and matches only dark samples.
     """
-    pal = patterns.PALETTE
     s = np.asarray(samples, dtype=float)
     flat = s.reshape(-1, 3)
-    cc = np.einsum("kj,kj->k", pal, pal)  # |c|^2 of each palette colour (0 for black)
-    dots = flat @ pal.T  # (M, K): s . c
-    lit = cc > 0
-    g = np.zeros_like(dots)
-    g[:, lit] = np.clip(dots[:, lit] / cc[lit], prm.min_gain, prm.max_gain)
+    # In place where it can be: the (M, K) temporaries are large enough that each new one costs
+    # its page faults.
+    dots = flat @ patterns.PALETTE.T  # (M, K): s . c
+    g = np.divide(dots, _PAL_DIV)
+    np.clip(g, prm.min_gain, prm.max_gain, out=g)
+    g[:, ~_PAL_LIT] = 0.0
     # |s - g c|^2 = |s|^2 - 2 g s.c + g^2 |c|^2, for all colours at once
-    sq = np.einsum("ij,ij->i", flat, flat)[:, None] - 2.0 * g * dots + g * g * cc
-    res = np.sqrt(np.maximum(sq, 0.0))
+    sq = np.multiply(g, 2.0)
+    sq *= dots
+    np.subtract(np.einsum("ij,ij->i", flat, flat)[:, None], sq, out=sq)
+    g2 = np.multiply(g, g, out=dots)
+    g2 *= _PAL_CC
+    sq += g2
+    res = np.sqrt(np.maximum(sq, 0.0, out=sq), out=sq)
     best = np.argmin(res, axis=1)
     rows = np.arange(len(flat))
-    gains = np.where(lit[best], g[rows, best], np.nan)
+    gains = np.where(_PAL_LIT[best], g[rows, best], np.nan)
     shape = s.shape[:-1]
     return best.reshape(shape), res[rows, best].reshape(shape), gains.reshape(shape)
+
+
+#: |c|^2 of each palette colour (0 for black), which are lit (not black), and the divisor of the
+#: gains (|c|^2, 1 for black: its gain is set to 0).
+_PAL_CC = np.einsum("kj,kj->k", patterns.PALETTE, patterns.PALETTE)
+_PAL_LIT = _PAL_CC > 0
+_PAL_DIV = np.where(_PAL_LIT, _PAL_CC, 1.0)
 
 
 def _sample(rgb: np.ndarray, q: np.ndarray) -> np.ndarray:
