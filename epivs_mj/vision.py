@@ -8,7 +8,8 @@ and Lucas-Kanade tracking from frame to frame. OpenCV lives here (and in ``funda
   neighbouring corners) and looked up in ``patterns.code_table``. Images are matched by these
   identities, never by nearest neighbour.
 * ``Tracker``: id -> position, pyramidal Lucas-Kanade with a forward-backward check, sub-pixel
-  re-refinement, and re-detection / re-identification of lost corners every frame.
+  re-refinement, and re-detection / re-identification of lost corners (every ``redetect_every``
+  frames, and on any frame that loses tracks).
 
 Coordinates: OpenCV pixel coordinates (pixel centres on integers) inside this module; ``centred``
 converts them to pixels relative to the image centre ((W - 1) / 2, (H - 1) / 2), the coordinates of
@@ -57,6 +58,8 @@ class VisionParams:
     max_gain: float = 1.2
     max_gain_ratio: float = 1.15  # largest ratio of the gains of the 4 squares around one corner
     redetect_every: int = 1  # frames between re-detections / re-identifications (1 = every frame)
+    redetect_lost: int = 4  # a frame whose tracking drops more tracks than this is re-detected
+    redetect_unverified: int = 20  # and so is one that keeps more unverified tracks than this
     check_every: int = 0  # also identify every track again every this many frames (0: never)
     layout: str = "lab"  # the pattern layout whose codes identify corners (``patterns.layout``)
 
@@ -312,7 +315,9 @@ class Tracker:
     (``_follow``: the backward pass runs on those tracks only), or whose id is re-detected
     elsewhere, then
     adds re-detected, re-identified corners that are not tracked (re-detection every
-    ``redetect_every`` frames; the frames between are tracked only).
+    ``redetect_every`` frames, and at once on a frame whose tracking drops more than
+    ``redetect_lost`` tracks or keeps more than ``redetect_unverified`` unverified ones; the
+    frames between are tracked only).
     """
 
     def __init__(self, prm: VisionParams = VisionParams()):
@@ -321,6 +326,7 @@ class Tracker:
         self.pts = np.empty((0, 2), np.float32)
         self._gray: np.ndarray | None = None
         self._frame = 0
+        self._since = 0  # frames since the last re-detection
         self.dropped_fb = 0
         self.dropped_id = 0
         self.added = 0
@@ -466,8 +472,12 @@ class Tracker:
         if len(ids) and self._gray is not None:
             ids, pts, ok = self._follow(rgb, g)
         self._frame += 1
-        if self._frame % prm.redetect_every:  # tracking only this frame
+        self._since += 1
+        lost = len(self.ids) - len(ids) > prm.redetect_lost or (
+            ok is not None and len(ok) - int(ok.sum()) > prm.redetect_unverified)
+        if self._since < prm.redetect_every and not lost:  # tracking only this frame
             self.ids, self.pts, self._gray = ids, pts.astype(np.float32), g
             return
+        self._since = 0
         self._check(rgb, g, ids, pts, ok)
         self._gray = g
