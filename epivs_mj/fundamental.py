@@ -21,6 +21,7 @@ import cv2
 import numpy as np
 
 from .geometry import (
+    _8point_svd,
     epipoles_8point,
     epipoles_from_F,
     fundamental_8point,
@@ -81,7 +82,8 @@ def estimate_F(pa: np.ndarray, pb: np.ndarray, method: str = "8point",
         if F is not None and F.shape == (3, 3) and mask is not None:
             inl = mask.ravel().astype(bool)
             if inl.sum() >= MIN_POINTS:  # refit on the inliers: 8-point, then least Sampson error
-                F = refine_sampson(fundamental_8point(pa[inl], pb[inl]), pa[inl], pb[inl])
+                (Ta, qa), (Tb, qb) = hartley_normalise(pa[inl]), hartley_normalise(pb[inl])
+                F = _denormalised(Ta, _refine(*_8point_svd(qa, qb), qa, qb), Tb)
     if F is None or F.shape != (3, 3) or not np.all(np.isfinite(F)):
         return None, None
     return F, mask
@@ -131,7 +133,17 @@ def refine_sampson(F: np.ndarray, pa: np.ndarray, pb: np.ndarray) -> np.ndarray:
     Ta, qa = hartley_normalise(pa)
     Tb, qb = hartley_normalise(pb)
     G = np.linalg.inv(Tb).T @ F @ np.linalg.inv(Ta)
-    U, S, Vt = np.linalg.svd(G)
+    return _denormalised(Ta, _refine(*np.linalg.svd(G), qa, qb), Tb)
+
+
+def _denormalised(Ta: np.ndarray, G: np.ndarray, Tb: np.ndarray) -> np.ndarray:
+    """Unit-norm F in pixels of G in the coordinates qa = Ta pa, qb = Tb pb."""
+    out = Tb.T @ G @ Ta
+    return out / np.linalg.norm(out)
+
+
+def _refine(U: np.ndarray, S: np.ndarray, Vt: np.ndarray, qa: np.ndarray, qb: np.ndarray) -> np.ndarray:
+    """``refine_sampson`` in normalised coordinates, from the SVD U diag(S) Vt of the start."""
     U, V = U * np.sign(np.linalg.det(U)), Vt.T * np.sign(np.linalg.det(Vt))
     xa, xb = homogeneous_t(qa), homogeneous_t(qb)  # (3, N): the products below run along N
     # Gauss-Newton from a good start (the 8-point fit of the inliers): a few steps, each kept only
@@ -151,8 +163,7 @@ def refine_sampson(F: np.ndarray, pa: np.ndarray, pb: np.ndarray) -> np.ndarray:
         at = trial
         if converged:
             break
-    out = Tb.T @ at.F @ Ta
-    return out / np.linalg.norm(out)
+    return at.F
 
 
 class _SampsonAt:
