@@ -164,14 +164,23 @@ _PAL_LIT = _PAL_CC > 0
 _PAL_DIV = np.where(_PAL_LIT, _PAL_CC, 1.0)
 
 
-def _sample(rgb: np.ndarray, q: np.ndarray) -> np.ndarray:
-    """RGB in [0, 1] (N, 3) at the nearest pixels of points q (N, 2); NaN outside the image."""
+#: The 4 squares around a corner, top-left, top-right, bottom-left, bottom-right: their centres
+#: are p + a h + b v for these (a, b).
+_SQUARE_A = np.array([-0.5, 0.5, -0.5, 0.5])[None, :, None]
+_SQUARE_B = np.array([-0.5, -0.5, 0.5, 0.5])[None, :, None]
+
+
+def _square_samples(rgb: np.ndarray, p: np.ndarray, h: np.ndarray, v: np.ndarray) -> np.ndarray:
+    """RGB in [0, 1] (N, 4, 3) at the nearest pixels of the 4 square centres around the corners
+    p (N, 2) with grid steps h, v (N, 2); NaN outside the image."""
+    q = p[:, None, :] + _SQUARE_A * h[:, None, :] + _SQUARE_B * v[:, None, :]
     hgt, wid = rgb.shape[:2]
-    qi = np.rint(q).astype(int)
-    inside = (qi[:, 0] >= 0) & (qi[:, 0] < wid) & (qi[:, 1] >= 0) & (qi[:, 1] < hgt)
-    out = np.full((len(q), 3), np.nan)
-    out[inside] = rgb[qi[inside, 1], qi[inside, 0]] / 255.0
-    return out
+    qi = np.rint(q.reshape(-1, 2)).astype(np.intp)
+    x, y = qi[:, 0], qi[:, 1]
+    inside = (x >= 0) & (x < wid) & (y >= 0) & (y < hgt)
+    out = np.full((len(qi), 3), np.nan)
+    out[inside] = rgb.reshape(-1, 3)[y[inside] * wid + x[inside]] / 255.0
+    return out.reshape(len(p), 4, 3)
 
 
 def identify(rgb: np.ndarray, pts: np.ndarray, prm: VisionParams = VisionParams(),
@@ -199,8 +208,7 @@ def identify(rgb: np.ndarray, pts: np.ndarray, prm: VisionParams = VisionParams(
     tree = cKDTree(p_all)  # shared by the grid steps and the neighbour check
     h, v, ok = grid_vectors(p_all, tree, None if known is None else ask)
     p = p_all[ask]
-    offsets = ((-0.5, -0.5), (0.5, -0.5), (-0.5, 0.5), (0.5, 0.5))  # (h, v) of TL, TR, BL, BR
-    samples = np.stack([_sample(rgb, p + a * h + b * v) for a, b in offsets], axis=1)  # (N, 4, 3)
+    samples = _square_samples(rgb, p, h, v)  # (N, 4, 3): TL, TR, BL, BR
     ok &= np.all(np.isfinite(samples), axis=(1, 2))
     samples = np.nan_to_num(samples)
     idx, res, gain = classify(samples, prm)
@@ -285,13 +293,13 @@ def verified(rgb: np.ndarray, ids: np.ndarray, pts: np.ndarray,
         j = at[grid[b, r + dr + 1, c + dc + 1]]
         return np.where((j >= 0)[:, None], pts[np.maximum(j, 0)] - pts, np.nan)
 
-    h = np.where(np.isnan(step(0, 1)), -step(0, -1), step(0, 1))
-    v = np.where(np.isnan(step(1, 0)), -step(-1, 0), step(1, 0))
+    right, down = step(0, 1), step(1, 0)
+    h = np.where(np.isnan(right), -step(0, -1), right)
+    v = np.where(np.isnan(down), -step(-1, 0), down)
     ok = np.all(np.isfinite(h), axis=1) & np.all(np.isfinite(v), axis=1)
     h, v = np.nan_to_num(h), np.nan_to_num(v)
     p = np.asarray(pts, dtype=float)
-    offsets = ((-0.5, -0.5), (0.5, -0.5), (-0.5, 0.5), (0.5, 0.5))  # TL, TR, BL, BR
-    samples = np.stack([_sample(rgb, p + a * h + b_ * v) for a, b_ in offsets], axis=1)
+    samples = _square_samples(rgb, p, h, v)
     ok &= np.all(np.isfinite(samples), axis=(1, 2))
     idx, res, gain = classify(np.nan_to_num(samples), prm)
     ok &= np.all(idx == _codes(lay)[ids], axis=1) & np.all(res < prm.colour_tol, axis=1)
