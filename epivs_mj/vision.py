@@ -38,8 +38,13 @@ _SAME_PX = 1.0
 #: A whole-pixel detection this near a track is that track's corner (no refinement needed).
 _RAW_SAME_PX = 1.5
 
-#: Sub-pixel refinement stop criterion (iterations, px).
+#: Sub-pixel refinement stop criterion (iterations, squared step in px^2: 0.03 px).
 _SUBPIX_CRIT = (cv2.TERM_CRITERIA_EPS + cv2.TERM_CRITERIA_MAX_ITER, 40, 1e-3)
+
+#: The same for tracks, which Lucas-Kanade puts within a few hundredths of a pixel of the saddle:
+#: a step under 0.1 px ends it (mostly after one iteration; the positions move by 1e-3 px median,
+#: 4e-3 px p99, against 0.1 px median error).
+_TRACK_SUBPIX_CRIT = (cv2.TERM_CRITERIA_EPS + cv2.TERM_CRITERIA_MAX_ITER, 40, 1e-2)
 
 
 @dataclass(frozen=True)
@@ -74,12 +79,13 @@ def centred(pts: np.ndarray, width: int, height: int) -> np.ndarray:
     return np.asarray(pts, dtype=float) - np.array([(width - 1) / 2.0, (height - 1) / 2.0])
 
 
-def refine(g: np.ndarray, pts: np.ndarray, half: int = 3) -> np.ndarray:
+def refine(g: np.ndarray, pts: np.ndarray, half: int = 3,
+           crit: tuple[int, int, float] = _SUBPIX_CRIT) -> np.ndarray:
     """Sub-pixel saddle positions (N, 2) float32 near ``pts`` in the grey image ``g``."""
     if len(pts) == 0:
         return np.empty((0, 2), np.float32)
     p = np.ascontiguousarray(pts, dtype=np.float32).reshape(-1, 1, 2)
-    return cv2.cornerSubPix(g, p, (half, half), (-1, -1), _SUBPIX_CRIT).reshape(-1, 2)
+    return cv2.cornerSubPix(g, p, (half, half), (-1, -1), crit).reshape(-1, 2)
 
 
 def _detect_raw(g: np.ndarray, prm: VisionParams) -> np.ndarray:
@@ -459,7 +465,7 @@ class Tracker:
         hgt, wid = g.shape
         good &= (p1[:, 0] >= 0) & (p1[:, 0] <= wid - 1) & (p1[:, 1] >= 0) & (p1[:, 1] <= hgt - 1)
         ids, p0 = self.ids[good], p0[good]
-        pts = refine(g, p1[good], prm.subpix_half)
+        pts = refine(g, p1[good], prm.subpix_half, _TRACK_SUBPIX_CRIT)
         ok = verified(rgb, ids, pts, prm)
         doubt = np.flatnonzero(~ok)
         if len(doubt):
