@@ -376,10 +376,11 @@ class Tracker:
         dropped; the corner it left re-enters as new once it is found.
         """
         prm = self.prm
-        fresh, coarse = self._fresh(g, pts)
+        tree = cKDTree(pts) if len(pts) else None  # of the tracks, for every query on them below
+        fresh, coarse = self._fresh(g, tree)
         dmin = np.full(len(fresh), np.inf)
         if len(pts) and len(fresh):
-            dmin = cKDTree(pts).query(fresh, k=1)[0]
+            dmin = tree.query(fresh, k=1)[0]
             far = dmin > _SAME_PX
             fresh, dmin, coarse = fresh[far], dmin[far], coarse[far]
         checked = ~(verified(rgb, ids, pts, prm) if ok is None else ok)
@@ -392,7 +393,7 @@ class Tracker:
         # point (the twin would be its own nearest neighbour).
         twin = np.arange(len(pts))
         if len(pts) > 1:
-            for a, b in cKDTree(pts).query_pairs(_SAME_PX, output_type="ndarray"):
+            for a, b in tree.query_pairs(_SAME_PX, output_type="ndarray"):
                 twin[max(a, b)] = twin[min(a, b)]
         lead = twin == np.arange(len(pts))
         checked |= np.isin(np.arange(len(pts)), twin[~lead]) | ~lead
@@ -411,7 +412,7 @@ class Tracker:
         late = new[coarse[new]]  # identified at whole pixels: refined now
         fresh[late] = refine(g, fresh[late], prm.subpix_half)
         if len(late) and len(pts):
-            dmin[late] = cKDTree(pts).query(fresh[late], k=1)[0]
+            dmin[late] = tree.query(fresh[late], k=1)[0]
         if len(new) and keep.any() and not keep.all():  # away from every track that stays
             dmin[new] = cKDTree(pts[keep]).query(fresh[new], k=1)[0]
         elif not keep.any():
@@ -421,9 +422,9 @@ class Tracker:
         self.ids = np.concatenate((ids[keep], new_ids[new]))
         self.pts = np.vstack((pts[keep].reshape(-1, 2), fresh[new])).astype(np.float32)
 
-    def _fresh(self, g: np.ndarray, pts: np.ndarray) -> tuple[np.ndarray, np.ndarray]:
-        """Detections (N, 2) float32 that are not at a track already, and which of them (N,) bool
-        are still at whole pixels.
+    def _fresh(self, g: np.ndarray, tree: cKDTree | None) -> tuple[np.ndarray, np.ndarray]:
+        """Detections (N, 2) float32 that are not at a track already (``tree``: a KD-tree of the
+        tracks, None without tracks), and which of them (N,) bool are still at whole pixels.
 
         A detection within ``min_distance`` + 1 px of a track is refined now (it may be that
         track's corner, or show that the track drifted). The others, mostly corners that
@@ -433,8 +434,8 @@ class Tracker:
         prm = self.prm
         raw = _detect_raw(g, prm)
         coarse = np.zeros(len(raw), dtype=bool)
-        if len(pts) and len(raw):
-            d = cKDTree(pts).query(raw, k=1)[0]
+        if tree is not None and len(raw):
+            d = tree.query(raw, k=1)[0]
             raw, d = raw[d > _RAW_SAME_PX], d[d > _RAW_SAME_PX]  # not at a track already
             coarse = d > prm.min_distance + 1.0
         fresh = raw.copy()
