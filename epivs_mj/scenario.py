@@ -188,9 +188,11 @@ class VisionSpec:
                           "stops when the current image tracks fewer", ge=8, le=100_000)
     lk_window_px: int = _f(11, "Lucas-Kanade window size (px)", ge=5, le=101)
     lk_levels: int = _f(3, "Lucas-Kanade pyramid levels", ge=0, le=8)
-    redetect_every: int = _f(1, "frames between re-detections and re-identifications of the corners "
+    redetect_every: int = _f(3, "frames between re-detections and re-identifications of the corners "
                              "(lost ones come back, slipped tracks go); the frames between are "
-                             "tracked only", ge=1, le=100_000)
+                             "tracked only, but one whose tracking drops more than 4 tracks or "
+                             "keeps more than 20 unverified ones is re-detected at once (1: every "
+                             "frame)", ge=1, le=100_000)
     fb_max_px: float = _f(0.5, "forward-backward tracking error above which a track is dropped "
                           "(px; checked on the tracks whose colour code does not verify at their "
                           "new position)", gt=0.0, le=1000.0)

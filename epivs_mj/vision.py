@@ -62,7 +62,7 @@ class VisionParams:
     min_gain: float = 0.5  # shading of the palette colours the classifier accepts (MuJoCo lighting)
     max_gain: float = 1.2
     max_gain_ratio: float = 1.15  # largest ratio of the gains of the 4 squares around one corner
-    redetect_every: int = 1  # frames between re-detections / re-identifications (1 = every frame)
+    redetect_every: int = 3  # frames between re-detections / re-identifications (1 = every frame)
     redetect_lost: int = 4  # a frame whose tracking drops more tracks than this is re-detected
     redetect_unverified: int = 20  # and so is one that keeps more unverified tracks than this
     check_every: int = 0  # also identify every track again every this many frames (0: never)

@@ -199,7 +199,7 @@ def test_tracker_keeps_its_tracks_when_detection_finds_nothing(plant, monkeypatc
     """Re-detection that finds no corner (glare, blur) never raises and drops no good track."""
     plant.reset(Pose(0.8, -2.5, math.radians(10.0)))
     img = plant.render()
-    tr = vision.Tracker()
+    tr = vision.Tracker(vision.VisionParams(redetect_every=1))
     tr.start(img)
     before = set(tr.ids.tolist())
     monkeypatch.setattr(vision, "detect_corners", lambda g, prm=None: np.empty((0, 2), np.float32))
@@ -214,7 +214,7 @@ def test_backward_pass_only_on_tracks_that_fail_verification(plant, monkeypatch)
     verification, are dropped, and come back under their own ids in the next frame."""
     plant.reset(Pose(0.8, -2.5, math.radians(10.0)))
     img = plant.render()
-    tr = vision.Tracker()
+    tr = vision.Tracker(vision.VisionParams(redetect_every=1))
     tr.start(img)
     truth = tr.positions()
     a, b = 0, len(tr) // 2
@@ -236,3 +236,29 @@ def test_backward_pass_only_on_tracks_that_fail_verification(plant, monkeypatch)
     got = tr.positions()
     assert set(truth) <= set(got)
     assert max(np.hypot(*(got[i] - truth[i])) for i in truth) < 0.05
+
+
+def test_redetection_every_third_frame_and_at_once_after_a_loss(plant, monkeypatch):
+    """By default the frames between re-detections (every 3rd) are tracked only; a frame whose
+    tracking drops more than ``redetect_lost`` tracks is re-detected at once, and its lost corners
+    come back."""
+    plant.reset(Pose(0.8, -2.5, math.radians(10.0)))
+    img = plant.render()
+    tr = vision.Tracker()
+    tr.start(img)
+    checks = []
+    check = vision.Tracker._check
+
+    def counted(self, *args, **kwargs):
+        checks.append(self._frame)
+        return check(self, *args, **kwargs)
+
+    monkeypatch.setattr(vision.Tracker, "_check", counted)
+    for _ in range(4):
+        tr.update(img)
+    assert checks == [3]
+    ids = set(tr.ids.tolist())
+    tr.pts[:10] = -100.0  # ten tracks lost out of the image
+    tr.update(img)
+    assert checks == [3, 5]
+    assert set(tr.ids.tolist()) == ids
