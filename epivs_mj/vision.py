@@ -8,7 +8,8 @@ and Lucas-Kanade tracking from frame to frame. OpenCV lives here (and in ``funda
   neighbouring corners) and looked up in ``patterns.code_table``. Images are matched by these
   identities, never by nearest neighbour.
 * ``Tracker``: id -> position, pyramidal Lucas-Kanade with a forward-backward check, sub-pixel
-  re-refinement, and re-detection / re-identification of lost corners every frame.
+  re-refinement, and re-detection / re-identification of lost corners (every ``redetect_every``
+  frames, and on any frame that loses tracks).
 
 Coordinates: OpenCV pixel coordinates (pixel centres on integers) inside this module; ``centred``
 converts them to pixels relative to the image centre ((W - 1) / 2, (H - 1) / 2), the coordinates of
@@ -37,8 +38,13 @@ _SAME_PX = 1.0
 #: A whole-pixel detection this near a track is that track's corner (no refinement needed).
 _RAW_SAME_PX = 1.5
 
-#: Sub-pixel refinement stop criterion (iterations, px).
+#: Sub-pixel refinement stop criterion (iterations, squared step in px^2: 0.03 px).
 _SUBPIX_CRIT = (cv2.TERM_CRITERIA_EPS + cv2.TERM_CRITERIA_MAX_ITER, 40, 1e-3)
+
+#: The same for tracks, which Lucas-Kanade puts within a few hundredths of a pixel of the saddle:
+#: a step under 0.1 px ends it (mostly after one iteration; the positions move by 1e-3 px median,
+#: 4e-3 px p99, against 0.1 px median error).
+_TRACK_SUBPIX_CRIT = (cv2.TERM_CRITERIA_EPS + cv2.TERM_CRITERIA_MAX_ITER, 40, 1e-2)
 
 
 @dataclass(frozen=True)
@@ -56,7 +62,9 @@ class VisionParams:
     min_gain: float = 0.5  # shading of the palette colours the classifier accepts (MuJoCo lighting)
     max_gain: float = 1.2
     max_gain_ratio: float = 1.15  # largest ratio of the gains of the 4 squares around one corner
-    redetect_every: int = 1  # frames between re-detections / re-identifications (1 = every frame)
+    redetect_every: int = 3  # frames between re-detections / re-identifications (1 = every frame)
+    redetect_lost: int = 4  # a frame whose tracking drops more tracks than this is re-detected
+    redetect_unverified: int = 20  # and so is one that keeps more unverified tracks than this
     check_every: int = 0  # also identify every track again every this many frames (0: never)
     layout: str = "lab"  # the pattern layout whose codes identify corners (``patterns.layout``)
 
@@ -71,12 +79,13 @@ def centred(pts: np.ndarray, width: int, height: int) -> np.ndarray:
     return np.asarray(pts, dtype=float) - np.array([(width - 1) / 2.0, (height - 1) / 2.0])
 
 
-def refine(g: np.ndarray, pts: np.ndarray, half: int = 3) -> np.ndarray:
+def refine(g: np.ndarray, pts: np.ndarray, half: int = 3,
+           crit: tuple[int, int, float] = _SUBPIX_CRIT) -> np.ndarray:
     """Sub-pixel saddle positions (N, 2) float32 near ``pts`` in the grey image ``g``."""
     if len(pts) == 0:
         return np.empty((0, 2), np.float32)
     p = np.ascontiguousarray(pts, dtype=np.float32).reshape(-1, 1, 2)
-    return cv2.cornerSubPix(g, p, (half, half), (-1, -1), _SUBPIX_CRIT).reshape(-1, 2)
+    return cv2.cornerSubPix(g, p, (half, half), (-1, -1), crit).reshape(-1, 2)
 
 
 def _detect_raw(g: np.ndarray, prm: VisionParams) -> np.ndarray:
@@ -131,32 +140,53 @@ def classify(samples: np.ndarray,
     The gain of a colour is the least-squares one, clipped to [min_gain, max_gain]; black (a zero
     vector) has none (NaN) and matches only dark samples.
     """
-    pal = patterns.PALETTE
     s = np.asarray(samples, dtype=float)
     flat = s.reshape(-1, 3)
-    cc = np.einsum("kj,kj->k", pal, pal)  # |c|^2 of each palette colour (0 for black)
-    dots = flat @ pal.T  # (M, K): s . c
-    lit = cc > 0
-    g = np.zeros_like(dots)
-    g[:, lit] = np.clip(dots[:, lit] / cc[lit], prm.min_gain, prm.max_gain)
+    # In place where it can be: the (M, K) temporaries are large enough that each new one costs
+    # its page faults.
+    dots = flat @ patterns.PALETTE.T  # (M, K): s . c
+    g = np.divide(dots, _PAL_DIV)
+    np.clip(g, prm.min_gain, prm.max_gain, out=g)
+    g[:, ~_PAL_LIT] = 0.0
     # |s - g c|^2 = |s|^2 - 2 g s.c + g^2 |c|^2, for all colours at once
-    sq = np.einsum("ij,ij->i", flat, flat)[:, None] - 2.0 * g * dots + g * g * cc
-    res = np.sqrt(np.maximum(sq, 0.0))
+    sq = np.multiply(g, 2.0)
+    sq *= dots
+    np.subtract(np.einsum("ij,ij->i", flat, flat)[:, None], sq, out=sq)
+    g2 = np.multiply(g, g, out=dots)
+    g2 *= _PAL_CC
+    sq += g2
+    res = np.sqrt(np.maximum(sq, 0.0, out=sq), out=sq)
     best = np.argmin(res, axis=1)
     rows = np.arange(len(flat))
-    gains = np.where(lit[best], g[rows, best], np.nan)
+    gains = np.where(_PAL_LIT[best], g[rows, best], np.nan)
     shape = s.shape[:-1]
     return best.reshape(shape), res[rows, best].reshape(shape), gains.reshape(shape)
 
 
-def _sample(rgb: np.ndarray, q: np.ndarray) -> np.ndarray:
-    """RGB in [0, 1] (N, 3) at the nearest pixels of points q (N, 2); NaN outside the image."""
+#: |c|^2 of each palette colour (0 for black), which are lit (not black), and the divisor of the
+#: gains (|c|^2, 1 for black: its gain is set to 0).
+_PAL_CC = np.einsum("kj,kj->k", patterns.PALETTE, patterns.PALETTE)
+_PAL_LIT = _PAL_CC > 0
+_PAL_DIV = np.where(_PAL_LIT, _PAL_CC, 1.0)
+
+
+#: The 4 squares around a corner, top-left, top-right, bottom-left, bottom-right: their centres
+#: are p + a h + b v for these (a, b).
+_SQUARE_A = np.array([-0.5, 0.5, -0.5, 0.5])[None, :, None]
+_SQUARE_B = np.array([-0.5, -0.5, 0.5, 0.5])[None, :, None]
+
+
+def _square_samples(rgb: np.ndarray, p: np.ndarray, h: np.ndarray, v: np.ndarray) -> np.ndarray:
+    """RGB in [0, 1] (N, 4, 3) at the nearest pixels of the 4 square centres around the corners
+    p (N, 2) with grid steps h, v (N, 2); NaN outside the image."""
+    q = p[:, None, :] + _SQUARE_A * h[:, None, :] + _SQUARE_B * v[:, None, :]
     hgt, wid = rgb.shape[:2]
-    qi = np.rint(q).astype(int)
-    inside = (qi[:, 0] >= 0) & (qi[:, 0] < wid) & (qi[:, 1] >= 0) & (qi[:, 1] < hgt)
-    out = np.full((len(q), 3), np.nan)
-    out[inside] = rgb[qi[inside, 1], qi[inside, 0]] / 255.0
-    return out
+    qi = np.rint(q.reshape(-1, 2)).astype(np.intp)
+    x, y = qi[:, 0], qi[:, 1]
+    inside = (x >= 0) & (x < wid) & (y >= 0) & (y < hgt)
+    out = np.full((len(qi), 3), np.nan)
+    out[inside] = rgb.reshape(-1, 3)[y[inside] * wid + x[inside]] / 255.0
+    return out.reshape(len(p), 4, 3)
 
 
 def identify(rgb: np.ndarray, pts: np.ndarray, prm: VisionParams = VisionParams(),
@@ -184,8 +214,7 @@ def identify(rgb: np.ndarray, pts: np.ndarray, prm: VisionParams = VisionParams(
     tree = cKDTree(p_all)  # shared by the grid steps and the neighbour check
     h, v, ok = grid_vectors(p_all, tree, None if known is None else ask)
     p = p_all[ask]
-    offsets = ((-0.5, -0.5), (0.5, -0.5), (-0.5, 0.5), (0.5, 0.5))  # (h, v) of TL, TR, BL, BR
-    samples = np.stack([_sample(rgb, p + a * h + b * v) for a, b in offsets], axis=1)  # (N, 4, 3)
+    samples = _square_samples(rgb, p, h, v)  # (N, 4, 3): TL, TR, BL, BR
     ok &= np.all(np.isfinite(samples), axis=(1, 2))
     samples = np.nan_to_num(samples)
     idx, res, gain = classify(samples, prm)
@@ -270,13 +299,13 @@ def verified(rgb: np.ndarray, ids: np.ndarray, pts: np.ndarray,
         j = at[grid[b, r + dr + 1, c + dc + 1]]
         return np.where((j >= 0)[:, None], pts[np.maximum(j, 0)] - pts, np.nan)
 
-    h = np.where(np.isnan(step(0, 1)), -step(0, -1), step(0, 1))
-    v = np.where(np.isnan(step(1, 0)), -step(-1, 0), step(1, 0))
+    right, down = step(0, 1), step(1, 0)
+    h = np.where(np.isnan(right), -step(0, -1), right)
+    v = np.where(np.isnan(down), -step(-1, 0), down)
     ok = np.all(np.isfinite(h), axis=1) & np.all(np.isfinite(v), axis=1)
     h, v = np.nan_to_num(h), np.nan_to_num(v)
     p = np.asarray(pts, dtype=float)
-    offsets = ((-0.5, -0.5), (0.5, -0.5), (-0.5, 0.5), (0.5, 0.5))  # TL, TR, BL, BR
-    samples = np.stack([_sample(rgb, p + a * h + b_ * v) for a, b_ in offsets], axis=1)
+    samples = _square_samples(rgb, p, h, v)
     ok &= np.all(np.isfinite(samples), axis=(1, 2))
     idx, res, gain = classify(np.nan_to_num(samples), prm)
     ok &= np.all(idx == _codes(lay)[ids], axis=1) & np.all(res < prm.colour_tol, axis=1)
@@ -300,7 +329,9 @@ class Tracker:
     (``_follow``: the backward pass runs on those tracks only), or whose id is re-detected
     elsewhere, then
     adds re-detected, re-identified corners that are not tracked (re-detection every
-    ``redetect_every`` frames; the frames between are tracked only).
+    ``redetect_every`` frames, and at once on a frame whose tracking drops more than
+    ``redetect_lost`` tracks or keeps more than ``redetect_unverified`` unverified ones; the
+    frames between are tracked only).
     """
 
     def __init__(self, prm: VisionParams = VisionParams()):
@@ -309,6 +340,7 @@ class Tracker:
         self.pts = np.empty((0, 2), np.float32)
         self._gray: np.ndarray | None = None
         self._frame = 0
+        self._since = 0  # frames since the last re-detection
         self.dropped_fb = 0
         self.dropped_id = 0
         self.added = 0
@@ -344,10 +376,11 @@ class Tracker:
         dropped; the corner it left re-enters as new once it is found.
         """
         prm = self.prm
-        fresh, coarse = self._fresh(g, pts)
+        tree = cKDTree(pts) if len(pts) else None  # of the tracks, for every query on them below
+        fresh, coarse = self._fresh(g, tree)
         dmin = np.full(len(fresh), np.inf)
         if len(pts) and len(fresh):
-            dmin = cKDTree(pts).query(fresh, k=1)[0]
+            dmin = tree.query(fresh, k=1)[0]
             far = dmin > _SAME_PX
             fresh, dmin, coarse = fresh[far], dmin[far], coarse[far]
         checked = ~(verified(rgb, ids, pts, prm) if ok is None else ok)
@@ -360,7 +393,7 @@ class Tracker:
         # point (the twin would be its own nearest neighbour).
         twin = np.arange(len(pts))
         if len(pts) > 1:
-            for a, b in cKDTree(pts).query_pairs(_SAME_PX, output_type="ndarray"):
+            for a, b in tree.query_pairs(_SAME_PX, output_type="ndarray"):
                 twin[max(a, b)] = twin[min(a, b)]
         lead = twin == np.arange(len(pts))
         checked |= np.isin(np.arange(len(pts)), twin[~lead]) | ~lead
@@ -379,7 +412,7 @@ class Tracker:
         late = new[coarse[new]]  # identified at whole pixels: refined now
         fresh[late] = refine(g, fresh[late], prm.subpix_half)
         if len(late) and len(pts):
-            dmin[late] = cKDTree(pts).query(fresh[late], k=1)[0]
+            dmin[late] = tree.query(fresh[late], k=1)[0]
         if len(new) and keep.any() and not keep.all():  # away from every track that stays
             dmin[new] = cKDTree(pts[keep]).query(fresh[new], k=1)[0]
         elif not keep.any():
@@ -389,9 +422,9 @@ class Tracker:
         self.ids = np.concatenate((ids[keep], new_ids[new]))
         self.pts = np.vstack((pts[keep].reshape(-1, 2), fresh[new])).astype(np.float32)
 
-    def _fresh(self, g: np.ndarray, pts: np.ndarray) -> tuple[np.ndarray, np.ndarray]:
-        """Detections (N, 2) float32 that are not at a track already, and which of them (N,) bool
-        are still at whole pixels.
+    def _fresh(self, g: np.ndarray, tree: cKDTree | None) -> tuple[np.ndarray, np.ndarray]:
+        """Detections (N, 2) float32 that are not at a track already (``tree``: a KD-tree of the
+        tracks, None without tracks), and which of them (N,) bool are still at whole pixels.
 
         A detection within ``min_distance`` + 1 px of a track is refined now (it may be that
         track's corner, or show that the track drifted). The others, mostly corners that
@@ -401,8 +434,8 @@ class Tracker:
         prm = self.prm
         raw = _detect_raw(g, prm)
         coarse = np.zeros(len(raw), dtype=bool)
-        if len(pts) and len(raw):
-            d = cKDTree(pts).query(raw, k=1)[0]
+        if tree is not None and len(raw):
+            d = tree.query(raw, k=1)[0]
             raw, d = raw[d > _RAW_SAME_PX], d[d > _RAW_SAME_PX]  # not at a track already
             coarse = d > prm.min_distance + 1.0
         fresh = raw.copy()
@@ -433,7 +466,7 @@ class Tracker:
         hgt, wid = g.shape
         good &= (p1[:, 0] >= 0) & (p1[:, 0] <= wid - 1) & (p1[:, 1] >= 0) & (p1[:, 1] <= hgt - 1)
         ids, p0 = self.ids[good], p0[good]
-        pts = refine(g, p1[good], prm.subpix_half)
+        pts = refine(g, p1[good], prm.subpix_half, _TRACK_SUBPIX_CRIT)
         ok = verified(rgb, ids, pts, prm)
         doubt = np.flatnonzero(~ok)
         if len(doubt):
@@ -454,8 +487,12 @@ class Tracker:
         if len(ids) and self._gray is not None:
             ids, pts, ok = self._follow(rgb, g)
         self._frame += 1
-        if self._frame % prm.redetect_every:  # tracking only this frame
+        self._since += 1
+        lost = len(self.ids) - len(ids) > prm.redetect_lost or (
+            ok is not None and len(ok) - int(ok.sum()) > prm.redetect_unverified)
+        if self._since < prm.redetect_every and not lost:  # tracking only this frame
             self.ids, self.pts, self._gray = ids, pts.astype(np.float32), g
             return
+        self._since = 0
         self._check(rgb, g, ids, pts, ok)
         self._gray = g
