@@ -22,7 +22,8 @@ Profiles (``Gains.profile``): ``printed`` is the law as the paper prints it (wit
 distances); ``paper`` adds the two departures the paper's own simulations need (the escape of the
 e23 reference off the singularity, the e21 heading of step 2); ``robust`` (the default) adds what
 a MuJoCo robot at 5-50 Hz with latency and image noise needs, each a named setting: a singular band
-and a boundary layer derived from the delay (``Gains.resolved``), the triangle distances, a
+and a boundary layer derived from the delay (``Gains.resolved``), the triangle distances (their
+scale raised by the commanded path where the start is farther than believed), a
 sliding surface held at s = 0 (no parking equilibrium of (21)), a stop that
 scales with the geometry and the noise, an early step 2 when I2-I3 loses its parallax, and a
 decaying hold.
@@ -433,7 +434,6 @@ class EpipolarSMC:
         self._d_last = (g.d23_m, g.d12_m)
         self._path = 0.0  # the commanded path so far (m): the integral of |v| over the periods
         self._d13 = g.d23_m  # the believed |C1 C3| (m), raised once by distance_scale = path
-        self._raised = False
         self._scale_done = g.distance_scale != "path"
 
     # -- one period ------------------------------------------------------------------------------
@@ -551,7 +551,7 @@ class EpipolarSMC:
             # Bounded law (16); b from the first row of (11) with the signed d23: -sign(d23) sin(a).
             b = sin_a if d23 < 0.0 else -sin_a
             k_v = g.k_v
-            if self._raised and g.band_rate > 0.0 and abs(s_t) > g.boundary_px:
+            if self._d13 > g.d23_m and g.band_rate > 0.0 and abs(s_t) > g.boundary_px:
                 # Inside the band e32 cannot move: the robot drives along the line to C3, at a
                 # speed that scales with the believed distance (Gains.band_rate).
                 k_v = min(g.v_max, max(g.k_v, g.band_rate * abs(d23)))
@@ -580,9 +580,7 @@ class EpipolarSMC:
             r = triangle_ratios(self._e13, self._e31, m.e12, m.e32, g.alpha_e)
             if r is not None and not self._scale_done and r[1] >= PATH_RATIO:
                 self._scale_done = True
-                d13 = path_scale(self._path, r[1], g.d23_m)
-                self._raised = d13 > g.d23_m
-                self._d13 = d13
+                self._d13 = path_scale(self._path, r[1], g.d23_m)
             if r is not None:
                 self._d_last = (max(self._d13 * r[0], D_MIN), max(self._d13 * r[1], D_MIN))
             return self._d_last  # the initial belief until the triangle opens
