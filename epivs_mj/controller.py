@@ -159,14 +159,23 @@ class Gains:
                                "the robot is near C3 before T; from T_s/2 on a pair without epipoles "
                                "counts as one without parallax)",
                                choices=("time", "parallax"))
+    step2_passed: float = setting(0.05, "step2_entry = parallax: a period of step 1 also counts as one "
+                                  "without parallax once the triangle's |C2 C3| / |C1 C3| (law of "
+                                  "sines) has come below this and grown again by half (and 0.002): "
+                                  "the robot has passed C3, which the epipoles cannot tell from "
+                                  "approaching it (the bounded law's drive along the line to C3 goes "
+                                  "on through it; exact epipoles never lose their parallax) "
+                                  "(0 = off, the paper)", ge=0.0, le=1.0)
     step2_early_periods: int = setting(3, "step2_entry = parallax: periods in a row (a one-frame "
                                        "dropout is a glitch, not the end of the parallax)", ge=1,
                                        le=1000)
-    accel_max: float = setting(3.0, "step 1: the most |v| may grow per second, braking free (m/s^2; "
+    accel_max: float = setting(1.5, "step 1: the most |v| may grow per second, braking free (m/s^2; "
                                "0 = unlimited, the paper): near the singularity of (11) the "
                                "decoupled v of (15) is 1 / sin(phi2 - psi2) times the noise of e32 "
-                               "and flipped between +-v_max from one period to the next; step 1's "
-                               "w of (10) is decoupled for the limited v", ge=0.0, le=MAX_GAIN)
+                               "and flipped between +-v_max from one period to the next, and the "
+                               "MuJoCo robot, brought to 1.2 m/s in 0.4 s, yawed several degrees; "
+                               "step 1's w of (10) is decoupled for the limited v", ge=0.0,
+                               le=MAX_GAIN)
     turn_first_deg: float = setting(10.0, "step 2 with final_heading = e21: v of (21) is scaled by "
                                     "1 - |heading error| / this, 0 beyond it (the heading error from "
                                     "xi21 = e21 - e31): the stop's xi12 = 0, xi21 = 0 hold on the whole "
@@ -241,7 +250,8 @@ _PAPER = dict(d23_m=10.0, d12_m=10.0, threshold_rad=0.03, escape_band=3.0, dista
               surface_hold=False, governor=False, rotate_first=False, saturation="curvature",
               boundary_px=0.0, stop_px=0.05, stop_heading_px=1.5, stop_periods=1, step2_entry="time",
               step2_early_periods=1, hold_decay=1.0, accel_max=0.0,
-              turn_first_deg=0.0, e23_switch_periods=1, distance_scale="belief", band_rate=0.0)
+              turn_first_deg=0.0, e23_switch_periods=1, distance_scale="belief", band_rate=0.0,
+              step2_passed=0.0)
 PROFILE_DEFAULTS: dict[str, dict] = {
     "robust": {},
     "paper": _PAPER,
@@ -425,6 +435,7 @@ class EpipolarSMC:
         self._rate = 1.0
         self._use_ar = False
         self._flat = 0  # consecutive periods of step 1 with I2-I3 unmeasurable or without parallax
+        self._r23_min = math.inf  # the least |C2 C3| / |C1 C3| of step 1 so far (step2_passed)
         self._e23_off = 0  # consecutive periods of step 2 with e23 lost or beyond e23_switch_px
         self._at_goal = 0  # consecutive periods of step 2 with the stop condition met
         self._xi12s: deque[float] = deque(maxlen=NOISE_WINDOW)
@@ -513,12 +524,27 @@ class EpipolarSMC:
     def _near_target(self, t: float, m: Measured) -> bool:
         """``step2_entry = "parallax"``: I2-I3 without parallax for ``step2_early_periods`` periods
         in a row while e12 and e21 are measurable; from T/2 on, a pair without epipoles counts as
-        one without parallax (near C3 the estimate of F fails before the homography test fires)."""
+        one without parallax (near C3 the estimate of F fails before the homography test fires),
+        and so does one after the robot passed C3 (``_passed``)."""
         lost = not (math.isfinite(m.e23) and math.isfinite(m.e32))
-        flat = m.no_parallax23 or (lost and t >= 0.5 * self.g.T)
+        flat = m.no_parallax23 or (lost and t >= 0.5 * self.g.T) or self._passed(m)
         self._flat = self._flat + 1 if flat else 0
         return (self.g.step2_entry == "parallax" and self._flat >= self.g.step2_early_periods
                 and math.isfinite(m.e12) and math.isfinite(m.e21))
+
+    def _passed(self, m: Measured) -> bool:
+        """``Gains.step2_passed``: the triangle's r = |C2 C3| / |C1 C3| has come below
+        ``step2_passed`` and is now above 1.5 times its least value plus 0.002: C2 went through C3.
+        Along the line to C3 the epipoles of C2 behind C3 and past it are the same (x / z keeps its
+        value), so neither e23 nor e32 shows it; r, from the long I1-I2 baseline, does."""
+        g = self.g
+        if g.step2_passed <= 0.0:
+            return False
+        r = triangle_ratios(self._e13, self._e31, m.e12, m.e32, g.alpha_e)
+        if r is None:
+            return False
+        self._r23_min = min(self._r23_min, r[0])
+        return self._r23_min < g.step2_passed and r[0] > 1.5 * self._r23_min + 0.002
 
     def _step1(self, t: float, m: Measured) -> tuple[float, float, str, float, float]:
         """Eqs. (12)-(18) at reference time ``t``: decoupling-based SMC, or the bounded law near
