@@ -89,9 +89,7 @@ def make_sensing(scn: Scenario, plant: Plant, rng: np.random.Generator,
         return PointsSensing(cam, point_cloud(scn), scn.camera.noise_px, rng, method=est,
                              alpha_e=scn.controller.alpha_e)
     if worker == "auto":
-        from .render_worker import for_scenario
-
-        worker = for_scenario(scn, plant.timestep)  # first: it starts while the vision imports
+        worker = _render_worker(scn)  # first: it starts while the vision imports
     try:
         from .rendered import RenderedSensing
 
