@@ -228,13 +228,16 @@ class EpipolarTask(base.Task):
 
 
 class Environment(control.Environment):
-    """``control.Environment`` that also releases the plant's renderer on ``close``."""
+    """``control.Environment`` that also releases the plant's renderer and the sensing's render
+    worker (a rendered scenario's, when it renders one frame ahead) on ``close``."""
 
     @property
     def scenario(self) -> Scenario:
         return self.task.scn
 
     def close(self) -> None:
+        if hasattr(self.task.sensing, "close"):
+            self.task.sensing.close()
         self.physics.plant.close()
 
 

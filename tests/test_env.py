@@ -4,6 +4,7 @@ from __future__ import annotations
 
 import csv
 import math
+import multiprocessing
 import unittest
 from pathlib import Path
 
@@ -90,6 +91,7 @@ def test_rendered_sensing_gives_epipoles() -> None:
         seen |= ok
     assert seen[:4].all()  # e23, e32, e12, e21 each measured at least once (the pipeline may hold)
     env.close()
+    assert multiprocessing.active_children() == []  # the sensing's render worker stopped too
 
 
 def test_image_is_the_onboard_camera() -> None:
