@@ -11,7 +11,8 @@ Two steps:
 2. Depth correction (t >= T): translational velocity from the integral sliding surface (19)-(21)
    on xi12 = e12 - e13; rotational velocity from the bounded law on e23, then on e22ar (the image
    I2ar stored at the end of step 1) once |e23| exceeds a threshold (22). The run stops when
-   |e12 - e13| is small.
+   |e12 - e13| is small; with ``depth_cue = "zoom"`` (robust) the depth is then trimmed on the
+   zoom of I2 against I3 (``zoom_depth``, ``scene_depth``) and the stop waits for it.
 
 Signs (checked against finite differences of eqs. 3-5 in tests/test_controller.py): with the polar
 form (6) a robot behind the target has a *negative* d23, and C1 behind C2 a negative d12. The
@@ -25,8 +26,8 @@ a MuJoCo robot at 5-50 Hz with latency and image noise needs, each a named setti
 and a boundary layer derived from the delay (``Gains.resolved``), the triangle distances (their
 scale raised by the commanded path where the start is farther than believed), a
 sliding surface held at s = 0 (no parking equilibrium of (21)), a stop that
-scales with the geometry and the noise, an early step 2 when I2-I3 loses its parallax, and a
-decaying hold.
+scales with the geometry and the noise, an early step 2 when I2-I3 loses its parallax, a
+decaying hold, and a depth trimmed on the zoom of I2 against I3 at the end of step 2.
 """
 
 from __future__ import annotations
@@ -196,6 +197,18 @@ class Gains:
                                "(16) is max(k_v, band_rate d23_e) up to v_max (1/s): there the robot "
                                "can only drive along the line to C3 (0 = k_v, the paper)",
                                ge=0.0, le=MAX_GAIN)
+    depth_cue: str = setting("zoom", "step 2's depth: e12 (xi12 = e12 - e13 of (19) to the stop, the "
+                             "paper) or zoom (once xi12's stop holds, the depth is trimmed on the zoom "
+                             "of I2 against I3, measures.zoom_shift, in metres through the scene depth "
+                             "step 2's own motion shows, ZOOM_MOTION_M; the stop then needs that depth "
+                             "within stop_depth_m: xi12 = 0 holds on the whole line C1 C3, and near "
+                             "the target's axis e12 moves a few px per metre, so 0.35 px of noise in "
+                             "e13 was 4 cm of depth, where the zoom of some hundred corners is "
+                             "millimetres, whatever the lateral offset; no zoom measured: the paper's "
+                             "stop)", choices=("e12", "zoom"))
+    zoom_depth_m: float = setting(3.0, "depth_cue = zoom: the believed depth of the scene in the "
+                                  "target's view (m), when step 2 moved too little to measure it",
+                                  gt=0.0, le=MAX_DISTANCE_M)
     aligned_tol_px: float = setting(1.0, "a start with |e31| below this is aligned with the target's "
                                     "optical axis (depth unobservable) (px)", ge=0.0)
 
@@ -251,7 +264,7 @@ _PAPER = dict(d23_m=10.0, d12_m=10.0, threshold_rad=0.03, escape_band=3.0, dista
               boundary_px=0.0, stop_px=0.05, stop_heading_px=1.5, stop_periods=1, step2_entry="time",
               step2_early_periods=1, hold_decay=1.0, accel_max=0.0,
               turn_first_deg=0.0, e23_switch_periods=1, distance_scale="belief", band_rate=0.0,
-              step2_passed=0.0)
+              step2_passed=0.0, depth_cue="e12")
 PROFILE_DEFAULTS: dict[str, dict] = {
     "robust": {},
     "paper": _PAPER,
@@ -269,6 +282,8 @@ class Measured(NamedTuple):
     e22ar: float = math.nan
     #: The I2-I3 pair has no parallax (a homography explains its points): the robot is near C3.
     no_parallax23: bool = False
+    #: Zoom of I2 against I3 (``measures.zoom_shift``; NaN unless ``depth_cue = "zoom"``).
+    zoom23: float = math.nan
 
 
 class Command(NamedTuple):
@@ -377,10 +392,45 @@ def path_scale(path_m: float, r12: float, d13_m: float) -> float:
     return est if est > PATH_MARGIN * d13_m else d13_m
 
 
+#: depth_cue = zoom: the least step-2 motion (m) over which the zoom measures the scene's depth.
+ZOOM_MOTION_M = 0.1
+#: ... and the range (m) that depth is taken in (beyond it the belief ``zoom_depth_m``).
+ZOOM_DEPTH_RANGE = (0.2, 100.0)
+
+
+def zoom_depth(zoom: float, scene_m: float) -> float:
+    """How far in front of the target's depth the camera is (m, along the target's axis) for a
+    zoom of I2 against I3 (``measures.zoom_shift``) over a scene ``scene_m`` deep: a plane at depth
+    Z seen from delta in front scales by Z / (Z - delta), so zoom = delta / (Z - delta) and
+    delta = Z zoom / (1 + zoom)."""
+    return scene_m * zoom / (1.0 + zoom)
+
+
+def scene_depth(zoom0: float, zoom1: float, moved_m: float, belief_m: float) -> float:
+    """The scene's depth Z (m) in the target's view from two zooms and the motion between them
+    (``zoom_depth`` inverted: moved = Z (q1 - q0), q = zoom / (1 + zoom)); ``belief_m`` when the
+    motion is below ``ZOOM_MOTION_M`` or the result is outside ``ZOOM_DEPTH_RANGE``."""
+    dq = zoom1 / (1.0 + zoom1) - zoom0 / (1.0 + zoom0)
+    if abs(moved_m) < ZOOM_MOTION_M or dq == 0.0 or not math.isfinite(dq):
+        return belief_m
+    z = moved_m / dq
+    return z if ZOOM_DEPTH_RANGE[0] <= z <= ZOOM_DEPTH_RANGE[1] else belief_m
+
+
 #: Smallest believed distance of the triangle scaling (m).
 D_MIN = 0.05
 #: Periods of step 2 over which the noise of xi12, xi21 is estimated for the auto stop.
 NOISE_WINDOW = 8
+
+
+def reached(x: float, xs: deque, tol: float, cap: float) -> bool:
+    """A stop condition under noise: the mean of the window ``xs`` within
+    min(max(tol, 2 sigma / sqrt(n)), cap) and the current ``x`` within min(max(tol, 3 sigma), cap),
+    sigma the ``noise_floor`` of the window."""
+    sigma = noise_floor(xs)
+    mean = sum(xs) / len(xs)
+    return (abs(mean) < min(max(tol, 2.0 * sigma / math.sqrt(len(xs))), cap)
+            and abs(x) < min(max(tol, 3.0 * sigma), cap))
 
 
 def noise_floor(xs: deque) -> float:
@@ -446,13 +496,19 @@ class EpipolarSMC:
         self._path = 0.0  # the commanded path so far (m): the integral of |v| over the periods
         self._d13 = g.d23_m  # the believed |C1 C3| (m), raised once by distance_scale = path
         self._scale_done = g.distance_scale != "path"
+        self._moved = 0.0  # the signed commanded displacement so far (m): the integral of v
+        self._zoom0: tuple[float, float] | None = None  # step 2's first zoom, and _moved then
+        self._scene = math.nan  # depth_cue = zoom: the scene's depth (m) once the trim began
+        self._deltas: deque[float] = deque(maxlen=NOISE_WINDOW)
 
     # -- one period ------------------------------------------------------------------------------
 
     def __call__(self, t: float, m: Measured) -> Command:
         """The command for the period starting at time ``t`` (s) from the measured epipoles."""
         g = self.g
-        self._path += abs(self._last.v) * max(0.0, t - self._t_cmd)
+        dt = max(0.0, t - self._t_cmd)
+        self._path += abs(self._last.v) * dt
+        self._moved += self._last.v * dt
         self._t_now = t
         t1 = self._tick(t)
         needed = (m.e23, m.e32) if self.step == 1 and t1 < g.T else (m.e12, m.e21)
@@ -639,13 +695,6 @@ class EpipolarSMC:
         the robot regulating instead of stopping it far away).
         """
         g = self.g
-
-        def reached(x: float, xs: deque, tol: float, cap: float) -> bool:
-            sigma = noise_floor(xs)
-            mean = sum(xs) / len(xs)
-            return (abs(mean) < min(max(tol, 2.0 * sigma / math.sqrt(len(xs))), cap)
-                    and abs(x) < min(max(tol, 3.0 * sigma), cap))
-
         if g.stop_px == AUTO:
             per_m = g.alpha_e * abs(math.sin(a2)) / (abs(d12) * math.cos(a1) ** 2)
             depth = reached(xi12, self._xi12s, g.stop_depth_m * per_m, g.stop_noise_m * per_m)
@@ -658,6 +707,24 @@ class EpipolarSMC:
         else:
             heading = abs(xi21) < g.stop_heading_px
         return depth, heading
+
+    def _trim(self, zoom: float, xi12_done: bool) -> float:
+        """``depth_cue = "zoom"``: the depth (m in front of the target, ``zoom_depth``) once xi12's
+        stop held with a zoom measured, NaN before (and for a period without zoom). The scene's
+        depth is measured then, from step 2's first zoom and the motion since (``scene_depth``)."""
+        g = self.g
+        if g.depth_cue != "zoom" or not math.isfinite(zoom):
+            return math.nan
+        if self._zoom0 is None:
+            self._zoom0 = (zoom, self._moved)
+        if not math.isfinite(self._scene):
+            if not xi12_done:
+                return math.nan
+            z0, m0 = self._zoom0
+            self._scene = scene_depth(z0, zoom, self._moved - m0, g.zoom_depth_m)
+        delta = zoom_depth(zoom, self._scene)
+        self._deltas.append(delta)
+        return delta
 
     def _step2(self, t: float, m: Measured) -> tuple[float, float, str]:
         """Eqs. (19)-(22): depth correction with drift compensation."""
@@ -672,6 +739,11 @@ class EpipolarSMC:
         a2 = math.atan(m.e21 / g.alpha_e)  # phi2 - psi12
         d12 = -self._distances(m)[1]  # signed: C1 is behind C2
         depth_done, heading_done = self._arrived(xi12, xi21, a1, a2, d12)
+        delta = self._trim(m.zoom23, depth_done)
+        trimming = math.isfinite(self._scene)
+        if trimming:
+            depth_done = math.isfinite(delta) and reached(delta, self._deltas, g.stop_depth_m,
+                                                          g.stop_noise_m)
         # Rotational law (22): e23 while it is usable, then the aligned image I2ar (latched).
         # final_heading = "e21" uses xi21 = e21 - e31 instead of e22ar: zero at the target only
         # with phi2 = 0, from the long, well-conditioned I1-I2 baseline; it also takes over once the
@@ -679,7 +751,7 @@ class EpipolarSMC:
         off = not math.isfinite(m.e23) or abs(m.e23) > g.e23_switch_px
         self._e23_off = self._e23_off + 1 if off else 0
         if not self._use_ar and (self._e23_off >= g.e23_switch_periods
-                                 or (depth_done and g.final_heading == "e21")):
+                                 or ((depth_done or trimming) and g.final_heading == "e21")):
             self._use_ar = g.final_heading == "e21" or math.isfinite(m.e22ar)
         at_goal = depth_done and (g.final_heading != "e21"
                                   or (self._use_ar and heading_done))
@@ -700,6 +772,8 @@ class EpipolarSMC:
             # drive s away from 0 (windup) and leave xi12 parked near -k1/k0 sign(s) for as long as
             # s takes to come back. Keep the state on the surface s = 0 instead.
             self._xi0 = -xi12 / g.k0
+        if trimming:  # depth_cue = zoom: the depth in metres, at the surface's rate k0
+            v = -g.k0 * delta if math.isfinite(delta) else 0.0
         if not self._use_ar:
             e_rot, mode = m.e23, "depth_e23"  # NaN (a dropped frame): w = 0 this period
         elif g.final_heading == "e21":

@@ -2,6 +2,7 @@
 
 import math
 import random
+from dataclasses import replace
 
 import pytest
 
@@ -364,3 +365,52 @@ def test_step1_that_passes_through_c3_hands_over_to_step2():
     assert not cmds[-1].stop and final.z > 0.05
     final, cmds = closed_loop(start, c.Gains(T_s=16.0).resolved(50.0), duration=30.0)
     assert cmds[-1].stop and math.hypot(final.x, final.z) < 0.005
+
+
+def test_zoom_depth_and_scene_depth_invert_a_plane():
+    """A plane Z deep seen from delta in front of the target scales by Z / (Z - delta)."""
+    for z, delta in ((3.0, -0.4), (6.5, 0.2), (2.0, -2.5)):
+        zoom = z / (z - delta) - 1.0
+        assert c.zoom_depth(zoom, z) == pytest.approx(delta)
+        zoom_far = z / (z - (delta - 1.0)) - 1.0  # one metre behind
+        assert c.scene_depth(zoom_far, zoom, 1.0, 9.0) == pytest.approx(z)
+    assert c.scene_depth(-0.2, -0.19, 0.05, 3.0) == 3.0  # too little motion: the belief
+    assert c.scene_depth(-0.2, -0.1, -1.0, 3.0) == 3.0  # a negative depth: the belief
+
+
+def _zoom_loop(start: Pose, gains: c.Gains, e13_bias: float, rate: float = 10.0):
+    """``closed_loop`` with the I2-I3 zoom of the paper's point cloud and a bias on e13 (the
+    noise of the one I1-I3 estimate a rendered run lives with)."""
+    from epivs_mj.geometry import Camera
+    from epivs_mj.measures import zoom_shift
+    from epivs_mj.sensing import paper_points
+
+    cam, pts = Camera(focal_mm=6.0, pixel_um=10.0), paper_points()
+    u3, v3 = cam.project(TARGET, pts)
+    ctl = c.EpipolarSMC(gains)
+    e13, e31 = epipole(start, TARGET, ALPHA) + e13_bias, epipole(TARGET, start, ALPHA)
+    ctl.reset(e13, e31, epipole(start, TARGET, ALPHA), e31)
+    plant = KinematicPlant(1.0 / rate)
+    plant.reset(start)
+    cmd = None
+    for k in range(int(60.0 * rate)):
+        p = plant.pose()
+        u2, v2 = cam.project(p, pts)
+        zoom = zoom_shift(u2[v2 & v3], u3[v2 & v3])[0]
+        cmd = ctl(k / rate, measured(p, start)._replace(zoom23=zoom))
+        if cmd.stop:
+            break
+        plant.set_command(cmd.v, cmd.w)
+        plant.step(1)
+    return plant.pose(), cmd
+
+
+def test_the_zoom_trims_the_depth_that_a_biased_e13_leaves():
+    """Near the target's axis e12 moves a few px per metre of depth: 0.35 px of error on e13
+    stops the e12 law centimetres short; the zoom of I2 against I3 trims it to millimetres."""
+    start = Pose(0.25, -4.0, math.radians(3.576))
+    g = c.Gains(T_s=15.0).resolved(10.0, 0.0)
+    final, cmd = _zoom_loop(start, replace(g, depth_cue="e12"), 0.35)
+    assert cmd.stop and abs(final.z) > 0.02
+    final, cmd = _zoom_loop(start, g, 0.35)
+    assert cmd.stop and abs(final.z) < 0.003 and abs(final.x) < 0.01

@@ -2,29 +2,32 @@
 
 The law itself is ``controller.EpipolarSMC``; this module maps the sensing's ``Reading`` to the
 controller's ``Measured`` exactly as the loop did before the law interface (same fields, same
-order), so that logs stay byte-identical.
+order), so that logs stay byte-identical; with ``depth_cue = "zoom"`` it asks the sensing for the
+zoom of I2 against I3 too (``Reading.zoom23``).
 """
 
 from __future__ import annotations
 
-from ..controller import Command, EpipolarSMC, Measured
+from ..controller import Command, EpipolarSMC, Gains, Measured
 from ..measures import EPIPOLES_ONLY, Needs
 from ..scenario import Scenario
 from ..sensing import Reading
 
+#: What ``depth_cue = "zoom"`` asks of the sensing: the zoom of I2 against I3 (``Reading.zoom23``).
+ZOOM = Needs(scale=True)
+
 
 def measured(r: Reading) -> Measured:
     """The controller's input from one period's reading."""
-    return Measured(r.e23, r.e32, r.e12, r.e21, r.e22ar, r.no_parallax23)
+    return Measured(r.e23, r.e32, r.e12, r.e21, r.e22ar, r.no_parallax23, r.zoom23)
 
 
 class Becerra2011:
     """``controller.EpipolarSMC`` behind the ``laws.Law`` interface."""
 
-    needs: Needs = EPIPOLES_ONLY
-
     def __init__(self, smc: EpipolarSMC):
         self.smc = smc
+        self.needs = _needs(smc.g)
 
     def reset(self, e13: float, e31: float, first: Reading) -> None:
         """``EpipolarSMC.reset`` with e13, e31 and the first reading's e23(0), e32(0)."""
@@ -34,8 +37,13 @@ class Becerra2011:
         return self.smc(t, measured(reading))
 
 
+def _needs(g: Gains) -> Needs:
+    """The epipoles, and the I2-I3 zoom with ``depth_cue = "zoom"`` (step 2's depth trim)."""
+    return ZOOM if g.depth_cue == "zoom" else EPIPOLES_ONLY
+
+
 def needs(scn: Scenario) -> Needs:
-    return EPIPOLES_ONLY
+    return _needs(scn.controller)
 
 
 def make(scn: Scenario) -> Becerra2011:
