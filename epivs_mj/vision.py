@@ -23,7 +23,7 @@ from functools import cache
 
 import cv2
 import numpy as np
-from scipy.spatial import cKDTree
+from pykdtree.kdtree import KDTree
 
 from . import patterns
 
@@ -94,12 +94,39 @@ def _detect_raw(g: np.ndarray, prm: VisionParams) -> np.ndarray:
     return np.empty((0, 2), np.float32) if c is None else c.reshape(-1, 2)
 
 
+class Tree:
+    """Nearest neighbours among image points (N, 2): pykdtree's KD-tree (a millisecond to import,
+    where scipy.spatial took 0.3-0.45 s of every rendered run's start), queried as scipy's."""
+
+    def __init__(self, pts: np.ndarray):
+        self.pts = np.ascontiguousarray(pts, dtype=np.float64).reshape(-1, 2)
+        self._tree = KDTree(self.pts)
+
+    def query(self, q: np.ndarray, k: int = 1,
+              distance_upper_bound: float = np.inf) -> tuple[np.ndarray, np.ndarray]:
+        """(distances, indices) of the ``k`` nearest points to each of ``q`` (N, 2): shape (N,) for
+        k = 1, (N, k) else; inf and ``len(self.pts)`` where none is within the bound."""
+        q = np.ascontiguousarray(q, dtype=np.float64).reshape(-1, 2)
+        return self._tree.query(q, k=k, distance_upper_bound=distance_upper_bound)
+
+    def pairs(self, r: float, most: int = 4) -> np.ndarray:
+        """(M, 2) index pairs i < j of points within ``r`` of each other (each point's ``most``
+        nearest others: clusters of more points on one spot are not expected)."""
+        k = min(len(self.pts), most + 1)
+        if k < 2:
+            return np.zeros((0, 2), dtype=int)
+        d, j = self.query(self.pts, k=k, distance_upper_bound=np.nextafter(r, np.inf))
+        i = np.broadcast_to(np.arange(len(self.pts))[:, None], j.shape)
+        near = np.isfinite(d) & (i < j)
+        return np.unique(np.column_stack((i[near], j[near])).astype(int), axis=0)
+
+
 def detect_corners(g: np.ndarray, prm: VisionParams = VisionParams()) -> np.ndarray:
     """Sub-pixel corners (N, 2) float32 (OpenCV pixel coordinates) of a grey image."""
     return refine(g, _detect_raw(g, prm), prm.subpix_half)
 
 
-def grid_vectors(pts: np.ndarray, tree: cKDTree | None = None,
+def grid_vectors(pts: np.ndarray, tree: Tree | None = None,
                  rows: np.ndarray | None = None) -> tuple[np.ndarray, np.ndarray, np.ndarray]:
     """Local image grid steps at each corner (or at the corners ``rows`` only) from its neighbours
     among all of ``pts``: (h, v, ok), one row per corner asked for.
@@ -115,7 +142,7 @@ def grid_vectors(pts: np.ndarray, tree: cKDTree | None = None,
     if len(p) < 2:
         return np.zeros((n, 2)), np.zeros((n, 2)), np.zeros(n, dtype=bool)
     k = min(len(p), _NEIGHBOURS + 1)
-    dist, nb = (cKDTree(p) if tree is None else tree).query(q, k=k)
+    dist, nb = (Tree(p) if tree is None else tree).query(q, k=k)
     dist, nb = dist[:, 1:], nb[:, 1:]  # drop the point itself
     d = p[nb] - q[:, None, :]  # (N, k - 1, 2): p_j - p_i
     adx, ady = np.abs(d[..., 0]), np.abs(d[..., 1])
@@ -211,7 +238,7 @@ def identify(rgb: np.ndarray, pts: np.ndarray, prm: VisionParams = VisionParams(
     if len(ask) == 0:
         return ids
     p_all = np.asarray(pts, dtype=float)
-    tree = cKDTree(p_all)  # shared by the grid steps and the neighbour check
+    tree = Tree(p_all)  # shared by the grid steps and the neighbour check
     h, v, ok = grid_vectors(p_all, tree, None if known is None else ask)
     p = p_all[ask]
     samples = _square_samples(rgb, p, h, v)  # (N, 4, 3): TL, TR, BL, BR
@@ -250,7 +277,7 @@ def _codes(layout: patterns.Layout) -> np.ndarray:
 
 
 def _neighbour_consistent(p: np.ndarray, ask: np.ndarray, h: np.ndarray, v: np.ndarray,
-                          ids: np.ndarray, tree: cKDTree,
+                          ids: np.ndarray, tree: Tree,
                           layout: patterns.Layout = patterns.LAB) -> np.ndarray:
     """The identities of the corners ``ask`` (rows of ``p`` and ``ids``; h, v theirs), each kept
     only if a grid neighbour (the corner nearest p +- h, p +- v, within a third of a square)
@@ -376,7 +403,7 @@ class Tracker:
         dropped; the corner it left re-enters as new once it is found.
         """
         prm = self.prm
-        tree = cKDTree(pts) if len(pts) else None  # of the tracks, for every query on them below
+        tree = Tree(pts) if len(pts) else None  # of the tracks, for every query on them below
         fresh, coarse = self._fresh(g, tree)
         dmin = np.full(len(fresh), np.inf)
         if len(pts) and len(fresh):
@@ -385,7 +412,7 @@ class Tracker:
             fresh, dmin, coarse = fresh[far], dmin[far], coarse[far]
         checked = ~(verified(rgb, ids, pts, prm) if ok is None else ok)
         if len(fresh) and len(pts):  # a detection 1-5 px from a track: it may have drifted
-            checked |= np.isfinite(cKDTree(fresh).query(pts, k=1,
+            checked |= np.isfinite(Tree(fresh).query(pts, k=1,
                                                         distance_upper_bound=prm.min_distance)[0])
         if prm.check_every > 0:
             checked |= (ids % prm.check_every) == (self._frame % prm.check_every)
@@ -393,7 +420,7 @@ class Tracker:
         # point (the twin would be its own nearest neighbour).
         twin = np.arange(len(pts))
         if len(pts) > 1:
-            for a, b in tree.query_pairs(_SAME_PX, output_type="ndarray"):
+            for a, b in tree.pairs(_SAME_PX):
                 twin[max(a, b)] = twin[min(a, b)]
         lead = twin == np.arange(len(pts))
         checked |= np.isin(np.arange(len(pts)), twin[~lead]) | ~lead
@@ -414,7 +441,7 @@ class Tracker:
         if len(late) and len(pts):
             dmin[late] = tree.query(fresh[late], k=1)[0]
         if len(new) and keep.any() and not keep.all():  # away from every track that stays
-            dmin[new] = cKDTree(pts[keep]).query(fresh[new], k=1)[0]
+            dmin[new] = Tree(pts[keep]).query(fresh[new], k=1)[0]
         elif not keep.any():
             dmin[:] = np.inf
         new = new[dmin[new] > prm.min_distance]
@@ -422,7 +449,7 @@ class Tracker:
         self.ids = np.concatenate((ids[keep], new_ids[new]))
         self.pts = np.vstack((pts[keep].reshape(-1, 2), fresh[new])).astype(np.float32)
 
-    def _fresh(self, g: np.ndarray, tree: cKDTree | None) -> tuple[np.ndarray, np.ndarray]:
+    def _fresh(self, g: np.ndarray, tree: Tree | None) -> tuple[np.ndarray, np.ndarray]:
         """Detections (N, 2) float32 that are not at a track already (``tree``: a KD-tree of the
         tracks, None without tracks), and which of them (N,) bool are still at whole pixels.
 

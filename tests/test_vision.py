@@ -262,3 +262,20 @@ def test_redetection_every_third_frame_and_at_once_after_a_loss(plant, monkeypat
     tr.update(img)
     assert checks == [3, 5]
     assert set(tr.ids.tolist()) == ids
+
+
+def test_tree_answers_as_a_brute_force_search():
+    rng = np.random.default_rng(3)
+    p = rng.uniform(0, 640, (300, 2))
+    p[10] = p[11] + 0.5  # two points on one corner
+    q = rng.uniform(0, 640, (50, 2))
+    tree = vision.Tree(p)
+    d_all = np.linalg.norm(q[:, None] - p[None], axis=2)
+    d, j = tree.query(q, k=3)
+    assert np.allclose(d, np.sort(d_all, axis=1)[:, :3]) and (j == np.argsort(d_all, axis=1)[:, :3]).all()
+    d, j = tree.query(q, k=1, distance_upper_bound=8.0)
+    far = d_all.min(axis=1) >= 8.0
+    assert np.isinf(d[far]).all() and (j[far] == len(p)).all() and np.isfinite(d[~far]).all()
+    d_pp = np.linalg.norm(p[:, None] - p[None], axis=2)
+    want = {(a, b) for a, b in zip(*np.nonzero(d_pp <= 3.0), strict=True) if a < b}
+    assert {tuple(x) for x in tree.pairs(3.0)} == want and (10, 11) in want
