@@ -18,12 +18,17 @@ every F estimate (the controller assumes the principal point at the centre).
 
 from __future__ import annotations
 
+import os
 from dataclasses import dataclass
 from functools import cache
 
 import cv2
 import numpy as np
-from pykdtree.kdtree import KDTree
+
+# pykdtree queries through OpenMP, whose idle threads spin between the small queries of a frame
+# (5x the CPU time, taken from the render worker): one thread unless the user asks for more.
+os.environ.setdefault("OMP_NUM_THREADS", "1")
+from pykdtree.kdtree import KDTree  # noqa: E402
 
 from . import patterns
 
