@@ -108,8 +108,13 @@ class Gains:
     escape_band: float = setting(1.5, "start the e23 reference at least this many T_h off the "
                                  "singularity, on the side opposite to e32 (0 = the paper's (18) as "
                                  "printed)", ge=0.0, le=100.0)
-    escape_ratio: float = setting(0.0, "start the e23 reference at least this fraction of |e32(0)| off "
-                                  "the singularity (keeps depth for step 2; 0 = off)", ge=0.0, le=10.0)
+    escape_ratio: float = setting(0.15, "start the e23 reference at least this fraction of |e32(0)| "
+                                  "off the singularity (keeps depth for step 2: under (18) the depth "
+                                  "shrinks as c(t)^(psi2 / (phi2 - psi2)), and a steep start that "
+                                  "looks at the target reached C3 by T/2, where noisy I2-I3 "
+                                  "epipoles could not finish its alignment; beyond about 0.3 the "
+                                  "turn away from the target loses its corners; 0 = off, the paper)",
+                                  ge=0.0, le=10.0)
     governor: bool = setting(True, "step 1 runs the references (18) on a clock that slows by the "
                              "factor the command was saturated by (at most to governor_min): "
                              "references a saturated robot cannot follow wait for it, and step 2 "
@@ -264,7 +269,7 @@ _PAPER = dict(d23_m=10.0, d12_m=10.0, threshold_rad=0.03, escape_band=3.0, dista
               boundary_px=0.0, stop_px=0.05, stop_heading_px=1.5, stop_periods=1, step2_entry="time",
               step2_early_periods=1, hold_decay=1.0, accel_max=0.0,
               turn_first_deg=0.0, e23_switch_periods=1, distance_scale="belief", band_rate=0.0,
-              step2_passed=0.0, depth_cue="e12")
+              step2_passed=0.0, depth_cue="e12", escape_ratio=0.0)
 PROFILE_DEFAULTS: dict[str, dict] = {
     "robust": {},
     "paper": _PAPER,

@@ -358,12 +358,14 @@ def test_step1_that_passes_through_c3_hands_over_to_step2():
     """From (4.51, -10.39, 26.3 deg) (ideal mode, 50 Hz) step 1's bounded law drives along the line
     to C3 and, under exact epipoles that never lose their parallax, through it: without
     step2_passed the robot is still beyond C3 (z > 0) and moving at 30 s (the MuJoCo study's run
-    backed 0.5 m away and ended diverged); with it, step 2 starts just past C3 and stops there."""
+    backed 0.5 m away and ended diverged); with it, step 2 starts just past C3 and stops there.
+    (Found before escape_ratio = 0.15, whose reference takes this start another way.)"""
     start = Pose(4.5146, -10.3872, math.radians(26.349))
-    off = c.Gains(T_s=16.0, step2_passed=0.0).resolved(50.0)
+    off = c.Gains(T_s=16.0, step2_passed=0.0, escape_ratio=0.0).resolved(50.0)
     final, cmds = closed_loop(start, off, duration=30.0)
     assert not cmds[-1].stop and final.z > 0.05
-    final, cmds = closed_loop(start, c.Gains(T_s=16.0).resolved(50.0), duration=30.0)
+    on = c.Gains(T_s=16.0, escape_ratio=0.0).resolved(50.0)
+    final, cmds = closed_loop(start, on, duration=30.0)
     assert cmds[-1].stop and math.hypot(final.x, final.z) < 0.005
 
 

@@ -76,3 +76,16 @@ def test_a_near_corner_start_outside_the_workspace_stops_named(tmp_path):
     assert m["stop_reason"] in ("invalid_epipole", "lost_features") and not m["converged"]
     assert "I2-I3" in m["message"] or "tracks" in m["message"]
     assert m["sim_time_s"] < 5.0
+
+
+@pytest.mark.slow
+@pytest.mark.parametrize("x, z, phi_deg, seed", [(0.25, -4.0, 3.576, 104), (1.2, -1.2, 45.0, 100)])
+def test_noisy_starts_that_once_stopped_centimetres_off_converge(tmp_path, x, z, phi_deg, seed):
+    """0.5 px of corner noise. The near-axis start stopped 16.2 cm short on the e12 depth alone
+    (``controller.depth_cue = "zoom"`` trims it); the steep one reached C3 by T/2 with its heading
+    30 deg off and kept 8.5 cm of lateral error (``controller.escape_ratio`` keeps its depth)."""
+    scn = scenario.load(LAB, [f"start.x={x}", f"start.z={z}", f"start.phi_deg={phi_deg}",
+                              f"seed={seed}", "camera.noise_px=0.5"])
+    m = loop.run(scn, tmp_path / "run")
+    assert m["converged"], (m["stop_reason"], m["message"])
+    assert m["final_error"]["position_m"] < 0.03 and m["final_error"]["heading_deg"] < 1.0
