@@ -505,6 +505,7 @@ class EpipolarSMC:
         self._zoom0: tuple[float, float] | None = None  # step 2's first zoom, and _moved then
         self._scene = math.nan  # depth_cue = zoom: the scene's depth (m) once the trim began
         self._deltas: deque[float] = deque(maxlen=NOISE_WINDOW)
+        self._asked = False  # xi12's stop held in a period measured without the zoom: asked for it
 
     # -- one period ------------------------------------------------------------------------------
 
@@ -713,12 +714,28 @@ class EpipolarSMC:
             heading = abs(xi21) < g.stop_heading_px
         return depth, heading
 
+    @property
+    def wants_zoom(self) -> bool:
+        """Whether the next period's measurement should carry the zoom of I2 against I3
+        (``Measured.zoom23``): with ``depth_cue = "zoom"`` in step 2 until its first zoom, once
+        xi12's stop held (``_trim``) and through the trim; a sensing computes it only then (exact
+        sensing projects the scene's points for it, 50 times the cost of its epipoles)."""
+        return (self.g.depth_cue == "zoom" and self.step == 2
+                and (self._zoom0 is None or self._asked or math.isfinite(self._scene)))
+
     def _trim(self, zoom: float, xi12_done: bool) -> float:
         """``depth_cue = "zoom"``: the depth (m in front of the target, ``zoom_depth``) once xi12's
         stop held with a zoom measured, NaN before (and for a period without zoom). The scene's
-        depth is measured then, from step 2's first zoom and the motion since (``scene_depth``)."""
+        depth is measured then, from step 2's first zoom and the motion since (``scene_depth``).
+        A period whose xi12 stop holds without a zoom asks for one (``wants_zoom``): ``inf``,
+        which holds the stop back one period; without a zoom then, the stop is xi12's."""
         g = self.g
-        if g.depth_cue != "zoom" or not math.isfinite(zoom):
+        if g.depth_cue != "zoom":
+            return math.nan
+        if not math.isfinite(zoom):
+            if xi12_done and not self._asked and not math.isfinite(self._scene):
+                self._asked = True
+                return math.inf
             return math.nan
         if self._zoom0 is None:
             self._zoom0 = (zoom, self._moved)
@@ -745,6 +762,8 @@ class EpipolarSMC:
         d12 = -self._distances(m)[1]  # signed: C1 is behind C2
         depth_done, heading_done = self._arrived(xi12, xi21, a1, a2, d12)
         delta = self._trim(m.zoom23, depth_done)
+        if delta == math.inf:  # xi12's stop holds: the zoom is asked for, the stop waits for it
+            depth_done, delta = False, math.nan
         trimming = math.isfinite(self._scene)
         if trimming:
             depth_done = math.isfinite(delta) and reached(delta, self._deltas, g.stop_depth_m,

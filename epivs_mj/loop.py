@@ -270,6 +270,7 @@ class Run:
                 if f.drop_prob > 0.0 and frng.random() < f.drop_prob:
                     reading = Reading(problem="frame dropped")
                 else:
+                    sensing.needs = ctrl.needs  # a law may ask for more in one step than another
                     reading = sensing.measure(plant.pose())
             c0 = time.perf_counter()
             cmd = ctrl(t, reading)

@@ -27,7 +27,12 @@ class Becerra2011:
 
     def __init__(self, smc: EpipolarSMC):
         self.smc = smc
-        self.needs = _needs(smc.g)
+
+    @property
+    def needs(self) -> Needs:
+        """The epipoles, and the I2-I3 zoom in the periods whose step 2 reads it
+        (``EpipolarSMC.wants_zoom``)."""
+        return ZOOM if self.smc.wants_zoom else EPIPOLES_ONLY
 
     def reset(self, e13: float, e31: float, first: Reading) -> None:
         """``EpipolarSMC.reset`` with e13, e31 and the first reading's e23(0), e32(0)."""
