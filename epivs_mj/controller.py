@@ -208,7 +208,7 @@ class Gains:
                              "step 2's own motion shows, ZOOM_MOTION_M; the stop then needs that depth "
                              "within stop_depth_m: xi12 = 0 holds on the whole line C1 C3, and near "
                              "the target's axis e12 moves a few px per metre, so 0.35 px of noise in "
-                             "e13 was 4 cm of depth, where the zoom of some hundred corners is "
+                             "e13 was 7 cm of depth, where the zoom of some hundred corners is "
                              "millimetres, whatever the lateral offset; no zoom measured: the paper's "
                              "stop)", choices=("e12", "zoom"))
     zoom_depth_m: float = setting(3.0, "depth_cue = zoom: the believed depth of the scene in the "

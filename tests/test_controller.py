@@ -18,17 +18,20 @@ def measured(p: Pose, c1: Pose, ar: Pose | None = None) -> c.Measured:
                       epipole(p, c1, ALPHA), epipole(p, ar, ALPHA) if ar else math.nan)
 
 
-def closed_loop(start: Pose, gains: c.Gains, rate: float = 50.0, duration: float = 40.0):
-    """Exact epipoles on the unicycle; returns (final pose, commands)."""
+def closed_loop(start: Pose, gains: c.Gains, rate: float = 50.0, duration: float = 40.0,
+                e13_bias: float = 0.0, zoom=None):
+    """Exact epipoles on the unicycle, e13 off by ``e13_bias`` (px), the zoom of I2 against I3
+    ``zoom(pose)`` if given; returns (final pose, commands)."""
     ctl = c.EpipolarSMC(gains)
     e13, e31 = epipole(start, TARGET, ALPHA), epipole(TARGET, start, ALPHA)
-    ctl.reset(e13, e31, e13, e31)
+    ctl.reset(e13 + e13_bias, e31, e13, e31)
     plant = KinematicPlant(1.0 / rate)
     plant.reset(start)
     ar, cmds = None, []
     for k in range(int(duration * rate)):
         p = plant.pose()
-        cmd = ctl(k / rate, measured(p, start, ar))
+        m = measured(p, start, ar)
+        cmd = ctl(k / rate, m if zoom is None else m._replace(zoom23=zoom(p)))
         cmds.append(cmd)
         if cmd.store_aligned:
             ar = p
@@ -389,22 +392,13 @@ def _zoom_loop(start: Pose, gains: c.Gains, e13_bias: float, rate: float = 10.0)
 
     cam, pts = Camera(focal_mm=6.0, pixel_um=10.0), paper_points()
     u3, v3 = cam.project(TARGET, pts)
-    ctl = c.EpipolarSMC(gains)
-    e13, e31 = epipole(start, TARGET, ALPHA) + e13_bias, epipole(TARGET, start, ALPHA)
-    ctl.reset(e13, e31, epipole(start, TARGET, ALPHA), e31)
-    plant = KinematicPlant(1.0 / rate)
-    plant.reset(start)
-    cmd = None
-    for k in range(int(60.0 * rate)):
-        p = plant.pose()
+
+    def zoom(p: Pose) -> float:
         u2, v2 = cam.project(p, pts)
-        zoom = zoom_shift(u2[v2 & v3], u3[v2 & v3])[0]
-        cmd = ctl(k / rate, measured(p, start)._replace(zoom23=zoom))
-        if cmd.stop:
-            break
-        plant.set_command(cmd.v, cmd.w)
-        plant.step(1)
-    return plant.pose(), cmd
+        return zoom_shift(u2[v2 & v3], u3[v2 & v3])[0]
+
+    final, cmds = closed_loop(start, gains, rate, 60.0, e13_bias, zoom)
+    return final, cmds[-1]
 
 
 def test_the_zoom_trims_the_depth_that_a_biased_e13_leaves():

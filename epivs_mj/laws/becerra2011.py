@@ -8,7 +8,7 @@ zoom of I2 against I3 too (``Reading.zoom23``).
 
 from __future__ import annotations
 
-from ..controller import Command, EpipolarSMC, Gains, Measured
+from ..controller import Command, EpipolarSMC, Measured
 from ..measures import EPIPOLES_ONLY, Needs
 from ..scenario import Scenario
 from ..sensing import Reading
@@ -42,13 +42,10 @@ class Becerra2011:
         return self.smc(t, measured(reading))
 
 
-def _needs(g: Gains) -> Needs:
-    """The epipoles, and the I2-I3 zoom with ``depth_cue = "zoom"`` (step 2's depth trim)."""
-    return ZOOM if g.depth_cue == "zoom" else EPIPOLES_ONLY
-
-
 def needs(scn: Scenario) -> Needs:
-    return _needs(scn.controller)
+    """What the law may ask for in a run: the I2-I3 zoom too with ``depth_cue = "zoom"`` (exact
+    sensing then keeps the scene's points)."""
+    return ZOOM if scn.controller.depth_cue == "zoom" else EPIPOLES_ONLY
 
 
 def make(scn: Scenario) -> Becerra2011:
