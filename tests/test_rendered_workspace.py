@@ -83,9 +83,11 @@ def test_a_near_corner_start_outside_the_workspace_stops_named(tmp_path):
 def test_noisy_starts_that_once_stopped_centimetres_off_converge(tmp_path, x, z, phi_deg, seed):
     """0.5 px of corner noise. The near-axis start stopped 16.2 cm short on the e12 depth alone
     (``controller.depth_cue = "zoom"`` trims it); the steep one reached C3 by T/2 with its heading
-    30 deg off and kept 8.5 cm of lateral error (``controller.escape_ratio`` keeps its depth)."""
+    30 deg off and kept 8.5 cm of lateral error (``controller.escape_ratio`` keeps its depth).
+    As in scenarios/studies/defaults_rendered.toml, without lab_direct's arrival check (8 px RMS
+    from I3, a report: 0.66 deg of heading is 7 px)."""
     scn = scenario.load(LAB, [f"start.x={x}", f"start.z={z}", f"start.phi_deg={phi_deg}",
-                              f"seed={seed}", "camera.noise_px=0.5"])
+                              f"seed={seed}", "camera.noise_px=0.5", "controller.stop_image_px=0"])
     m = loop.run(scn, tmp_path / "run")
     assert m["converged"], (m["stop_reason"], m["message"])
     assert m["final_error"]["position_m"] < 0.03 and m["final_error"]["heading_deg"] < 1.0
