@@ -287,7 +287,8 @@ class Measured(NamedTuple):
     e22ar: float = math.nan
     #: The I2-I3 pair has no parallax (a homography explains its points): the robot is near C3.
     no_parallax23: bool = False
-    #: Zoom of I2 against I3 (``measures.zoom_shift``; NaN unless ``depth_cue = "zoom"``).
+    #: Zoom of I2 against I3 (``measures.zoom_shift``; NaN unless the law asked for it,
+    #: ``EpipolarSMC.wants_zoom``).
     zoom23: float = math.nan
 
 
@@ -726,16 +727,9 @@ class EpipolarSMC:
     def _trim(self, zoom: float, xi12_done: bool) -> float:
         """``depth_cue = "zoom"``: the depth (m in front of the target, ``zoom_depth``) once xi12's
         stop held with a zoom measured, NaN before (and for a period without zoom). The scene's
-        depth is measured then, from step 2's first zoom and the motion since (``scene_depth``).
-        A period whose xi12 stop holds without a zoom asks for one (``wants_zoom``): ``inf``,
-        which holds the stop back one period; without a zoom then, the stop is xi12's."""
+        depth is measured then, from step 2's first zoom and the motion since (``scene_depth``)."""
         g = self.g
-        if g.depth_cue != "zoom":
-            return math.nan
-        if not math.isfinite(zoom):
-            if xi12_done and not self._asked and not math.isfinite(self._scene):
-                self._asked = True
-                return math.inf
+        if g.depth_cue != "zoom" or not math.isfinite(zoom):
             return math.nan
         if self._zoom0 is None:
             self._zoom0 = (zoom, self._moved)
@@ -762,9 +756,12 @@ class EpipolarSMC:
         d12 = -self._distances(m)[1]  # signed: C1 is behind C2
         depth_done, heading_done = self._arrived(xi12, xi21, a1, a2, d12)
         delta = self._trim(m.zoom23, depth_done)
-        if delta == math.inf:  # xi12's stop holds: the zoom is asked for, the stop waits for it
-            depth_done, delta = False, math.nan
         trimming = math.isfinite(self._scene)
+        if (depth_done and not trimming and not self._asked and g.depth_cue == "zoom"
+                and not math.isfinite(m.zoom23)):
+            # xi12's stop holds in a period measured without the zoom: ask for it (wants_zoom) and
+            # hold the stop back one period; without a zoom then, the stop is xi12's.
+            self._asked, depth_done = True, False
         if trimming:
             depth_done = math.isfinite(delta) and reached(delta, self._deltas, g.stop_depth_m,
                                                           g.stop_noise_m)
