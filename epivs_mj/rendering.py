@@ -107,15 +107,20 @@ class Renderer:
     def _renderer(self, width: int, height: int) -> mujoco.Renderer:
         key = (width, height)
         if key not in self._renderers:
+            # Each renderer's off-screen buffer is its image size: every frame clears the whole
+            # buffer, and the model's 1280x960 (for overview videos) cost a 640x480 frame 10-15%
+            # on a software renderer. The images are the same.
             vis = self.model.vis.global_
-            vis.offwidth = max(vis.offwidth, width)
-            vis.offheight = max(vis.offheight, height)
+            saved = vis.offwidth, vis.offheight
+            vis.offwidth, vis.offheight = width, height
             try:
                 self._renderers[key] = mujoco.Renderer(self.model, height, width)
             except Exception as exc:  # noqa: BLE001
                 raise RenderBackendError(
                     f"cannot create a {width}x{height} renderer with MUJOCO_GL={self.backend}: "
                     f"{exc} -> {_FIX.get(self.backend, '')}") from exc
+            finally:
+                vis.offwidth, vis.offheight = saved
         return self._renderers[key]
 
     def size(self, camera: str) -> tuple[int, int]:

@@ -52,7 +52,10 @@ looking along +X. Paper frame: z = X, x = -Y, y (down) = 0.40 - Z. -->
   <worldbody>
     <light name="sun" directional="true" castshadow="false" pos="0 0 6" dir="0.4 0.25 -1"
            diffuse="0.35 0.35 0.35" specular="0 0 0"/>
-    <geom name="floor" type="plane" size="12 12 0.1" material="floor" friction="1 0.005 0.0001"/>
+    <!-- The third size is the spacing of the quads the floor is drawn with (rendering only). Under
+         directional lights without specular its shade is one colour, so 2 m quads draw what 0.1 m
+         ones did (57,600 quads: 40% of an onboard frame on a software renderer) in 144. -->
+    <geom name="floor" type="plane" size="12 12 2" material="floor" friction="1 0.005 0.0001"/>
     <camera name="overview" pos="-7.5 -4.5 5.0"
             xyaxes="0.5046 -0.8634 0 0.4025 0.2352 0.8847" fovy="50"/>
 

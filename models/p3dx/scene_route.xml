@@ -77,7 +77,10 @@ the long walls run along X (paper z). -->
   <worldbody>
     <light name="sun" directional="true" castshadow="false" pos="0 0 6" dir="0.4 0.25 -1"
            diffuse="0.35 0.35 0.35" specular="0 0 0"/>
-    <geom name="floor" type="plane" size="12 12 0.1" material="floor" friction="1 0.005 0.0001"/>
+    <!-- The third size is the spacing of the quads the floor is drawn with (rendering only). Under
+         directional lights without specular its shade is one colour, so 2 m quads draw what 0.1 m
+         ones did (57,600 quads: 40% of an onboard frame on a software renderer) in 144. -->
+    <geom name="floor" type="plane" size="12 12 2" material="floor" friction="1 0.005 0.0001"/>
     <!-- looking straight down on the whole room: image up = +X (paper z), image right = -Y (paper x) -->
     <camera name="overview" pos="0 0 11.5" xyaxes="0 -1 0 1 0 0" fovy="50"/>
 
