@@ -94,6 +94,11 @@ def _serve(conn: Connection, camera: Camera, names: list[str], scene: str = "lab
                 s.close()
             except BufferError:
                 pass
+        # Nothing of this process is left to flush (its answers are sent, its shared memory is
+        # the parent's): leave without the interpreter's teardown and the GL context's, which
+        # the parent's close waited 0.12-0.14 s for at the end of every run.
+        conn.close()
+        os._exit(0)
 
 
 def _shutdown(proc: mp.process.BaseProcess | None, conn: Connection | None,
