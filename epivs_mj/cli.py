@@ -17,10 +17,14 @@ import sys
 import textwrap
 import time
 from pathlib import Path
+from typing import TYPE_CHECKING
 
+# Only the standard library here: ``main`` starts a rendered run's render worker before the
+# scenario and the simulation are imported (``render_worker.prestart``).
 from . import plot_worker, record, shipped
-from .route import RouteError
-from .scenario import Scenario, ScenarioError, check_runnable, keys_markdown, load
+
+if TYPE_CHECKING:
+    from .scenario import Scenario
 
 EXIT_CONVERGED, EXIT_NOT_CONVERGED, EXIT_BAD_INPUT = 0, 1, 2
 
@@ -74,10 +78,19 @@ def _run(scn: Scenario, out: Path, args: argparse.Namespace) -> tuple[dict, int 
     return metrics, sig.signum
 
 
-def cmd_run(args: argparse.Namespace) -> int:
+def _scenario(args: argparse.Namespace) -> Scenario:
+    """The scenario ``args.scenario`` names (a file or a shipped name), ``--set`` applied and
+    checked runnable."""
+    from .scenario import check_runnable, load
+
     path = shipped.resolve(args.scenario)
     scn = load(path, args.set)
     check_runnable(scn, path.name)
+    return scn
+
+
+def cmd_run(args: argparse.Namespace) -> int:
+    scn = _scenario(args)
     if args.video_fps is not None and not args.video_fps > 0.0:
         raise BadInput(f"--video-fps: must be > 0, got {args.video_fps:g}")
     out = record.prepare_out(args.out)
@@ -114,9 +127,7 @@ def cmd_teach(args: argparse.Namespace) -> int:
     """Drive a route's waypoints and store its key images (``epivs_mj.route.teach``)."""
     from .route import TeachError, teach
 
-    path = shipped.resolve(args.scenario)
-    scn = load(path, args.set)
-    check_runnable(scn, path.name)
+    scn = _scenario(args)
     if not scn.route.waypoints:
         raise BadInput(f"{args.scenario}: route.waypoints: a path to teach is needed")
     if scn.plant != "mujoco":
@@ -142,10 +153,15 @@ def cmd_plot(args: argparse.Namespace) -> int:
     return 0
 
 
+def cmd_keys(args: argparse.Namespace) -> int:
+    from .scenario import keys_markdown
+
+    print(keys_markdown(), end="")
+    return 0
+
+
 def cmd_check(args: argparse.Namespace) -> int:
-    path = shipped.resolve(args.scenario)
-    scn = load(path, args.set)
-    check_runnable(scn, path.name)
+    scn = _scenario(args)
     print(f"{args.scenario}: ok ({scn.sensing} sensing, {scn.plant} plant)")
     return 0
 
@@ -234,7 +250,7 @@ def build_parser(argv: list[str] | None = None) -> argparse.ArgumentParser:
     pl.set_defaults(func=cmd_plot)
 
     k = sub.add_parser("keys", help="print the table of every scenario key (markdown)")
-    k.set_defaults(func=lambda args: print(keys_markdown(), end="") or 0)
+    k.set_defaults(func=cmd_keys)
 
     c = sub.add_parser("check", help="validate a scenario file")
     c.add_argument("scenario", help="scenario TOML file, or a shipped scenario's name")
@@ -255,6 +271,24 @@ def main(argv: list[str] | None = None) -> int:
     argv = sys.argv[1:] if argv is None else argv
     parser = build_parser(argv)
     args = parser.parse_args(argv)
+    if args.func is cmd_run:  # its render worker imports while this process reads the scenario
+        from .render_worker import prestart
+
+        prestart(args.scenario, args.set)
+    try:
+        return _dispatch(args)
+    finally:
+        if args.func is cmd_run:
+            from .render_worker import drop_prestarted
+
+            drop_prestarted()
+
+
+def _dispatch(args: argparse.Namespace) -> int:
+    """Run the command; bad input is one line and exit 2."""
+    from .route import RouteError
+    from .scenario import ScenarioError
+
     try:
         return args.func(args)
     except (ScenarioError, BadInput, record.OutputFolderError, RouteError) as exc:

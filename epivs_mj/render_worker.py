@@ -8,6 +8,11 @@ shared-memory slots (``multiprocessing.shared_memory``), so that one frame can b
 the previous one is being read: ``submit(qpos)`` returns at once, ``result(ticket)`` waits for that
 frame. Images depend on positions only, so they are the plant's own renders, byte for byte.
 
+Start: the process imports MuJoCo and the world before it is told which camera and scene to build
+(``configure``), so a command line that names a rendered run can ``prestart`` it first thing and
+let it import while the scenario is read; ``for_scenario`` then configures that one. This module
+itself imports no more than the standard library, for that first call.
+
 Shutdown: ``close`` stops the process (asked, then terminated, then killed) and unlinks the
 shared memory; it runs on every exit path of its owner, and at interpreter exit as a last resort.
 The process is a daemon and also leaves when its pipe closes (its parent died). A worker that
@@ -28,11 +33,10 @@ from multiprocessing import shared_memory
 from multiprocessing.connection import Connection
 from typing import TYPE_CHECKING
 
-import numpy as np
-
-from .geometry import Camera
-
 if TYPE_CHECKING:
+    import numpy as np
+
+    from .geometry import Camera
     from .scenario import Scenario
 
 #: Seconds to wait for the worker to start (imports, model, GL context) and for one frame.
@@ -45,21 +49,31 @@ class RenderWorkerError(RuntimeError):
     """The render worker could not start or died; the message says why."""
 
 
-def _serve(conn: Connection, camera: Camera, names: list[str], scene: str = "lab") -> None:
-    """The worker's main loop: ('render', slot, qpos) -> ('done', slot); ('stop',) or EOF ends it."""
+def _serve(conn: Connection) -> None:
+    """The worker's main loop: imports, then ('configure', camera, slot names, scene) -> ('ready',
+    backend); ('render', slot, qpos) -> ('done', slot); ('stop',) or EOF ends it."""
     # One core each: llvmpipe on one thread here, the vision on one in the parent. Two parallel
     # pools on two cores wait on each other's descheduled threads (measured: slower than one
     # process rendering and tracking in turn).
     os.environ["LP_NUM_THREADS"] = "1"
-    slots = [shared_memory.SharedMemory(name=n) for n in names]
+    slots: list[shared_memory.SharedMemory] = []
     views: list[np.ndarray] = []
     try:
         try:
             import mujoco
+            import numpy as np
 
             from .rendering import Renderer
             from .world import World
 
+            try:
+                msg = conn.recv()
+            except (EOFError, OSError):  # the parent is gone, or needs no worker after all
+                return
+            if msg[0] != "configure":
+                return
+            _, camera, names, scene = msg
+            slots.extend(shared_memory.SharedMemory(name=n) for n in names)
             world = World(camera, scene=scene)
             renderer = Renderer(world.model)
             model, data = world.model, world.data
@@ -181,24 +195,19 @@ class RenderWorker:
     pool worker) and ``rendering.RenderBackendError`` when the worker cannot render.
     """
 
-    def __init__(self, camera: Camera, scene: str = "lab"):
+    def __init__(self, camera: Camera | None = None, scene: str = "lab"):
         self.scene = scene
-        self.shape = (camera.height, camera.width, 3)
-        nbytes = int(np.prod(self.shape))
+        self.shape: tuple[int, int, int] | None = None
         self._slots: list[shared_memory.SharedMemory] = []
+        self._views: list[np.ndarray] = []
         self._proc = None
         self._conn = None
         _tracker_started()
         self._finalizer = weakref.finalize(self, _shutdown, None, None, self._slots)
         try:
-            for _ in range(SLOTS):  # named after this process: whose segment it is shows
-                name = f"epivs_{os.getpid()}_{secrets.token_hex(4)}"
-                self._slots.append(shared_memory.SharedMemory(name=name, create=True, size=nbytes))
             ctx = mp.get_context("spawn")  # no inherited GL, OpenCV or thread state
             self._conn, child = ctx.Pipe()
-            self._proc = ctx.Process(target=_serve, name="epivs-render",
-                                     args=(child, camera, [s.name for s in self._slots], scene),
-                                     daemon=True)
+            self._proc = ctx.Process(target=_serve, name="epivs-render", args=(child,), daemon=True)
             with _main_not_imported():
                 self._proc.start()
             child.close()
@@ -208,10 +217,37 @@ class RenderWorker:
         self._finalizer.detach()
         self._finalizer = weakref.finalize(self, _shutdown, self._proc, self._conn, self._slots)
         atexit.register(self._finalizer)
-        self._views = [np.ndarray(self.shape, np.uint8, buffer=s.buf) for s in self._slots]
         self._ready = False
         self._next = 0  # the slot of the next submit
         self._out: list[int] = []  # slots in flight, oldest first
+        if camera is not None:
+            self.configure(camera, scene)
+
+    def configure(self, camera: Camera, scene: str = "lab") -> None:
+        """Have the process build the world ``scene`` with ``camera`` (once): the shared-memory
+        slots of its images, its model and its GL context; ``wait_ready`` waits for that."""
+        import numpy as np
+
+        if self.shape is not None:
+            raise RenderWorkerError("this render worker is configured already")
+        self.scene, self.shape = scene, (camera.height, camera.width, 3)
+        nbytes = camera.height * camera.width * 3
+        try:
+            for _ in range(SLOTS):  # named after this process: whose segment it is shows
+                name = f"epivs_{os.getpid()}_{secrets.token_hex(4)}"
+                self._slots.append(shared_memory.SharedMemory(name=name, create=True, size=nbytes))
+        except OSError as exc:
+            raise RenderWorkerError(f"cannot start a render worker: {exc}") from exc
+        self._views = [np.ndarray(self.shape, np.uint8, buffer=s.buf) for s in self._slots]
+        self._send(("configure", camera, [s.name for s in self._slots], scene))
+
+    def _send(self, msg: tuple) -> None:
+        try:
+            self._conn.send(msg)
+        except OSError as exc:  # BrokenPipeError: the worker has exited, maybe with its reason
+            if not self._ready and self.shape is not None:
+                self.wait_ready()  # raises the worker's own error (e.g. RenderBackendError)
+            raise RenderWorkerError("the render worker died") from exc
 
     def _recv(self, timeout: float) -> tuple:
         if not self._conn.poll(timeout):
@@ -231,6 +267,8 @@ class RenderWorker:
 
     def wait_ready(self) -> str:
         """Wait for the worker's first frame; return its GL backend."""
+        if self.shape is None:
+            raise RenderWorkerError("the render worker is not configured")
         if not self._ready:
             msg = self._recv(START_TIMEOUT_S)
             self._ready = True
@@ -241,14 +279,13 @@ class RenderWorker:
         """Start rendering the frame at ``qpos``; returns its ticket (for ``result``)."""
         if len(self._out) >= SLOTS:
             raise RenderWorkerError("both render slots are in flight")
+        import numpy as np
+
+        if self.shape is None:
+            raise RenderWorkerError("the render worker is not configured")
         slot = self._next
+        self._send(("render", slot, np.array(qpos, dtype=float)))
         self._next = (slot + 1) % SLOTS
-        try:
-            self._conn.send(("render", slot, np.array(qpos, dtype=float)))
-        except OSError as exc:  # BrokenPipeError: the worker has exited, maybe with its reason
-            if not self._ready:
-                self.wait_ready()  # raises the worker's own error (e.g. RenderBackendError)
-            raise RenderWorkerError("the render worker died") from exc
         self._out.append(slot)
         return slot
 
@@ -282,17 +319,69 @@ class RenderWorker:
         atexit.unregister(self._finalizer)
 
 
+#: The worker ``prestart`` started, until ``for_scenario`` takes it.
+_early: list[RenderWorker] = []
+
+
+def prestart(scenario: str, overrides: list[str] | tuple[str, ...] = ()) -> None:
+    """Start the render worker of the run a command line names (``epivs-mj run SCENARIO --set
+    ...``) before anything else is imported, when its file says ``sensing = "rendered"``: the
+    worker's imports (about half of its start) then go on while this process reads the scenario.
+    ``for_scenario`` takes it; a guess that proves wrong costs a process that is stopped."""
+    if _early or not available() or not _says_rendered(scenario, overrides):
+        return
+    try:
+        _early.append(RenderWorker())
+    except RenderWorkerError:
+        pass
+
+
+def drop_prestarted() -> None:
+    """Stop the ``prestart`` worker if no run took it (the command failed before its run)."""
+    while _early:
+        _early.pop().close()
+
+
+def _says_rendered(scenario: str, overrides: list[str] | tuple[str, ...]) -> bool:
+    """Whether the scenario file (a path, or a shipped name) and the ``--set`` overrides give
+    ``sensing = "rendered"`` (a guess: any error in them is left to the scenario's own reading)."""
+    from pathlib import Path
+
+    from .shipped import resolve, tomllib
+
+    sensing = None
+    for item in overrides:
+        key, _, value = item.partition("=")
+        if key.strip() == "sensing":
+            sensing = value.strip().strip("'\"")
+    if sensing is None:
+        try:
+            path = Path(scenario) if Path(scenario).is_file() else resolve(scenario)
+            sensing = tomllib.loads(path.read_text()).get("sensing")
+        except Exception:  # noqa: BLE001 - the scenario's own reading reports it
+            return False
+    return sensing == "rendered"
+
+
 def for_scenario(scn: Scenario, timestep: float) -> RenderWorker | None:
     """A render worker for a rendered run when the loop can render one frame ahead (latency at
     least one control period, in whole plant steps of ``timestep``) and this process may start
-    one; None to render in-process. It renders the scenario's ``scene``. Started early, it gets
-    ready while the caller imports on."""
+    one; None to render in-process. It renders the scenario's ``scene``; it is the ``prestart``
+    one if there is one. Started early, it gets ready while the caller imports on."""
+    early = _early.pop() if _early else None
     cam = scn.camera
     if round(cam.latency_s / timestep) < round(1.0 / (cam.rate_hz * timestep)) or not available():
+        if early is not None:
+            early.close()
         return None
     try:
+        if early is not None:
+            early.configure(cam.camera, scn.scene)
+            return early
         return RenderWorker(cam.camera, scn.scene)
     except RenderWorkerError:
+        if early is not None:
+            early.close()
         return None
 
 

@@ -19,8 +19,6 @@ if sys.version_info >= (3, 11):
 else:  # pragma: no cover
     import tomli as tomllib
 
-from .scenario import ScenarioError, shown
-
 _PACKAGE = Path(__file__).resolve().parent
 
 
@@ -72,6 +70,8 @@ def resolve(arg: str | Path, kind: str = "scenario") -> Path:
 
     Raises ``ScenarioError`` (one line) when it is neither a file nor a shipped name.
     """
+    from .scenario import ScenarioError, shown  # here: a render worker imports this module
+
     path = Path(arg)
     if path.is_file():
         return path

@@ -140,3 +140,40 @@ def test_a_missing_backend_is_one_line(tmp_path):
     assert len(lines) == 1 and "RenderBackendError" in lines[0] and "Traceback" not in r.stderr
     m = json.loads((tmp_path / "o" / "metrics.json").read_text())
     assert m["stop_reason"] == "error" and "MUJOCO_GL=glfw" in m["message"]
+
+
+@pytest.mark.parametrize("scenario_arg,over,want", [
+    (str(LAB), [], True),
+    ("lab_direct", [], True),  # a shipped name
+    (str(LAB), ["sensing=exact"], False),
+    (str(SCENARIOS / "lab" / "exact_mujoco.toml"), [], False),
+    (str(SCENARIOS / "lab" / "exact_mujoco.toml"), ["sensing = 'rendered'"], True),
+    ("no/such/file.toml", [], False),
+])
+def test_the_command_line_guess_of_a_rendered_run(scenario_arg, over, want):
+    assert render_worker._says_rendered(scenario_arg, over) is want
+
+
+def test_a_prestarted_worker_serves_the_run_and_leaves_nothing_behind(tmp_path, workers):
+    render_worker.prestart(str(LAB))
+    assert len(workers) == 1 and render_worker._early == [workers[0]]
+    m = loop.run(scenario.load(LAB, ["duration_s=1"]), tmp_path / "r")
+    assert m["steps"] > 0 and len(workers) == 1  # the run took it: no second worker
+    assert render_worker._early == [] and _gone(workers[0])
+
+
+def test_a_prestarted_worker_a_run_does_not_need_is_stopped(tmp_path, workers):
+    render_worker.prestart(str(LAB))
+    m = loop.run(scenario.load(LAB, ["duration_s=0.5", "camera.latency_s=0.05"]), tmp_path / "r")
+    assert m["steps"] > 0 and len(workers) == 1 and render_worker._early == []
+    assert _gone(workers[0]) and multiprocessing.active_children() == []
+
+
+def test_a_run_refused_after_its_worker_was_prestarted_leaves_no_process(tmp_path, workers, capsys):
+    from epivs_mj import cli
+
+    code = cli.main(["run", str(LAB), "--set", "camera.no_such_key=1", "--out", str(tmp_path / "o"),
+                     "--quiet", "--no-plots"])
+    assert code == cli.EXIT_BAD_INPUT and "no_such_key" in capsys.readouterr().err
+    assert len(workers) == 1 and render_worker._early == [] and _gone(workers[0])
+    assert multiprocessing.active_children() == []
