@@ -54,7 +54,8 @@ cv2.setNumThreads(int(os.environ.get("LP_NUM_THREADS", "2")))
 def params_of(scn: Scenario) -> VisionParams:
     """Corner pipeline settings from the scenario's ``[vision]``; the codes of its ``scene``."""
     v = scn.vision
-    return VisionParams(lk_window_px=v.lk_window_px, lk_levels=v.lk_levels, fb_max_px=v.fb_max_px,
+    return VisionParams(lk_window_px=v.lk_window_px, lk_levels=v.lk_levels,
+                        lk_iterations=v.lk_iterations, lk_eps_px=v.lk_eps_px, fb_max_px=v.fb_max_px,
                         redetect_every=v.redetect_every, layout=scn.scene)
 
 

@@ -46,6 +46,10 @@ _RAW_SAME_PX = 1.5
 #: Sub-pixel refinement stop criterion (iterations, squared step in px^2: 0.03 px).
 _SUBPIX_CRIT = (cv2.TERM_CRITERIA_EPS + cv2.TERM_CRITERIA_MAX_ITER, 40, 1e-3)
 
+#: Lucas-Kanade of the forward-backward check, which compares two passes: tighter than the forward
+#: pass (whose tracks are re-refined to the saddle after it).
+_FB_CRIT = (cv2.TERM_CRITERIA_EPS + cv2.TERM_CRITERIA_COUNT, 30, 0.01)
+
 #: The same for tracks, which Lucas-Kanade puts within a few hundredths of a pixel of the saddle:
 #: a step under 0.1 px ends it (mostly after one iteration; the positions move by 1e-3 px median,
 #: 4e-3 px p99, against 0.1 px median error).
@@ -62,6 +66,8 @@ class VisionParams:
     subpix_half: int = 5  # cornerSubPix half window, (2 h + 1)^2 px (5: 0.10 px median, 3: 0.12)
     lk_window_px: int = 11
     lk_levels: int = 3
+    lk_iterations: int = 10  # forward Lucas-Kanade: most iterations per pyramid level
+    lk_eps_px: float = 0.05  # and the step (px at that level) below which a level ends
     fb_max_px: float = 0.5
     colour_tol: float = 0.15  # largest RGB residual (in [0, 1]) of a square colour classification
     min_gain: float = 0.5  # shading of the palette colours the classifier accepts (MuJoCo lighting)
@@ -476,13 +482,21 @@ class Tracker:
 
     def _lk(self, g: np.ndarray, p0: np.ndarray, back: bool = False) -> tuple[np.ndarray, np.ndarray]:
         """Pyramidal Lucas-Kanade of the points ``p0`` (N, 2) from the previous grey image into
-        ``g`` (``back``: from ``g`` into the previous one): positions (N, 2) and found (N,) bool."""
+        ``g`` (``back``: from ``g`` into the previous one, the forward-backward check):
+        positions (N, 2) and found (N,) bool.
+
+        The forward pass stops at ``lk_iterations`` per level or a step under ``lk_eps_px``:
+        each track is re-refined to its saddle after it, so it needs to land in the refinement's
+        reach, not on the saddle (30 iterations at 0.01 px took 4.8 ms a call for 550 tracks
+        where 10 at 0.05 px take 3.2 ms, and the refined positions differ by 0.003 px). The
+        backward pass keeps ``_FB_CRIT``."""
         prm = self.prm
         a, b = (g, self._gray) if back else (self._gray, g)
+        crit = _FB_CRIT if back else (cv2.TERM_CRITERIA_EPS + cv2.TERM_CRITERIA_COUNT,
+                                      prm.lk_iterations, prm.lk_eps_px)
         p, st, _ = cv2.calcOpticalFlowPyrLK(
             a, b, np.ascontiguousarray(p0, dtype=np.float32).reshape(-1, 1, 2), None,
-            winSize=(prm.lk_window_px, prm.lk_window_px), maxLevel=prm.lk_levels,
-            criteria=(cv2.TERM_CRITERIA_EPS + cv2.TERM_CRITERIA_COUNT, 30, 0.01))
+            winSize=(prm.lk_window_px, prm.lk_window_px), maxLevel=prm.lk_levels, criteria=crit)
         return p.reshape(-1, 2), st.ravel() == 1
 
     def _follow(self, rgb: np.ndarray, g: np.ndarray) -> tuple[np.ndarray, np.ndarray, np.ndarray]:
