@@ -264,8 +264,10 @@ class Run:
             occ.update(t)
             if ahead is not None:  # the next frame's state is known: the commands are queued
                 with plant.rewound():
-                    _advance(plant, deque(pending), k, k + period)
+                    queued = deque(pending)
+                    _advance(plant, queued, k, k + period)
                     ahead(plant.qpos())
+                applied = len(pending) - len(queued)
             if k > 0:
                 if f.drop_prob > 0.0 and frng.random() < f.drop_prob:
                     reading = Reading(problem="frame dropped")
@@ -324,7 +326,13 @@ class Run:
                 return "interrupted", "stopped by a signal"
             due_last = max(due_last, k + jittered_latency(lat, jitter, frng))  # never overtakes
             pending.append((due_last, cmd.v, cmd.w))
-            k = _advance(plant, pending, k, k + period)
+            if ahead is not None:  # the period was stepped above: this command falls due after it
+                for _ in range(applied):
+                    pending.popleft()
+                plant.resume_ahead()
+                k += period
+            else:
+                k = _advance(plant, pending, k, k + period)
             pose = plant.pose()
             stats.pose = pose
             stats.travel(pose)

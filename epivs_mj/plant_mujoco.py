@@ -53,12 +53,19 @@ class MujocoPlant:
 
     @contextlib.contextmanager
     def rewound(self) -> Iterator[None]:
-        """Inside the block the plant may step ahead; on leaving it is exactly as on entering."""
+        """Inside the block the plant may step ahead; on leaving it is exactly as on entering, and
+        ``resume_ahead`` can later put it where the block left it."""
         snap = self.world.snapshot()
         try:
             yield
+            self._ahead = self.world.snapshot(slot=1)
         finally:
             self.world.restore(snap)
+
+    def resume_ahead(self) -> None:
+        """Put the plant in the state the last ``rewound`` block ended in: the same numbers as
+        stepping there again under the same commands, without the steps."""
+        self.world.restore(self._ahead)
 
     def render(self, camera_name: str = "onboard") -> np.ndarray:
         """uint8 RGB (H, W, 3) image of a named camera (onboard: the camera's own resolution)."""

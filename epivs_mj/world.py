@@ -88,7 +88,7 @@ class World:
         self._wheel_geoms = [m.geom(n).id for n in _WHEEL_GEOMS]
         self._friction0 = m.geom_friction[self._wheel_geoms].copy()
         self._cmd = (0.0, 0.0)
-        self._saved: mujoco.MjData | None = None
+        self._saved: dict[int, mujoco.MjData] = {}  # snapshot buffers, by slot
         self._warn0 = np.zeros(len(self.data.warning), dtype=int)
         if camera is not None:
             self.set_camera(camera)
@@ -157,12 +157,12 @@ class World:
         """A copy of the generalised positions: all that an image of the state depends on."""
         return self.data.qpos.copy()
 
-    def snapshot(self) -> tuple[mujoco.MjData, tuple[float, float]]:
+    def snapshot(self, slot: int = 0) -> tuple[mujoco.MjData, tuple[float, float]]:
         """The whole state (a copy of the data, and the held command), for ``restore``; one at a
-        time (the copy's buffer is reused)."""
-        if self._saved is None:
-            self._saved = mujoco.MjData(self.model)
-        saved = self._saved
+        time in each ``slot`` (its buffer is reused)."""
+        if slot not in self._saved:
+            self._saved[slot] = mujoco.MjData(self.model)
+        saved = self._saved[slot]
         mujoco.mj_copyData(saved, self.model, self.data)
         return saved, self._cmd
 
