@@ -188,11 +188,13 @@ class VisionSpec:
                           "stops when the current image tracks fewer", ge=8, le=100_000)
     lk_window_px: int = _f(11, "Lucas-Kanade window size (px)", ge=5, le=101)
     lk_levels: int = _f(3, "Lucas-Kanade pyramid levels", ge=0, le=8)
-    lk_iterations: int = _f(10, "forward Lucas-Kanade: most iterations per pyramid level (each track "
-                            "is then re-refined to its corner; the forward-backward check keeps 30)",
-                            ge=1, le=1000)
-    lk_eps_px: float = _f(0.05, "forward Lucas-Kanade: a pyramid level ends at a step below this (px "
-                          "at that level; the forward-backward check keeps 0.01)", gt=0.0, le=10.0)
+    lk_iterations: int = _f(30, "forward Lucas-Kanade: most iterations per pyramid level (fewer are "
+                            "cheaper, 10: a third less; the coarse levels of fast turns need them: "
+                            "with 10 the rendered u-turn route loses a key; the forward-backward "
+                            "check keeps 30)", ge=1, le=1000)
+    lk_eps_px: float = _f(0.01, "forward Lucas-Kanade: a pyramid level ends at a step below this (px "
+                          "at that level; each track is re-refined to its corner after it; the "
+                          "forward-backward check keeps 0.01)", gt=0.0, le=10.0)
     redetect_every: int = _f(3, "frames between re-detections and re-identifications of the corners "
                              "(lost ones come back, slipped tracks go); the frames between are "
                              "tracked only, but one whose tracking drops more than 4 tracks or "

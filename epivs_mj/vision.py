@@ -66,8 +66,8 @@ class VisionParams:
     subpix_half: int = 5  # cornerSubPix half window, (2 h + 1)^2 px (5: 0.10 px median, 3: 0.12)
     lk_window_px: int = 11
     lk_levels: int = 3
-    lk_iterations: int = 10  # forward Lucas-Kanade: most iterations per pyramid level
-    lk_eps_px: float = 0.05  # and the step (px at that level) below which a level ends
+    lk_iterations: int = 30  # forward Lucas-Kanade: most iterations per pyramid level
+    lk_eps_px: float = 0.01  # and the step (px at that level) below which a level ends
     fb_max_px: float = 0.5
     colour_tol: float = 0.15  # largest RGB residual (in [0, 1]) of a square colour classification
     min_gain: float = 0.5  # shading of the palette colours the classifier accepts (MuJoCo lighting)
@@ -485,11 +485,12 @@ class Tracker:
         ``g`` (``back``: from ``g`` into the previous one, the forward-backward check):
         positions (N, 2) and found (N,) bool.
 
-        The forward pass stops at ``lk_iterations`` per level or a step under ``lk_eps_px``:
-        each track is re-refined to its saddle after it, so it needs to land in the refinement's
-        reach, not on the saddle (30 iterations at 0.01 px took 4.8 ms a call for 550 tracks
-        where 10 at 0.05 px take 3.2 ms, and the refined positions differ by 0.003 px). The
-        backward pass keeps ``_FB_CRIT``."""
+        The forward pass stops at ``lk_iterations`` per level or a step under ``lk_eps_px``;
+        each track is re-refined to its saddle after it. Fewer iterations are cheaper (10 at
+        0.05 px: 3.2 ms a call on 550 tracks, against 4.8 ms at the default 30 at 0.01 px; the
+        refined positions 0.003 px apart on lab frames) but the coarse levels of a fast turn need
+        them: with 10, or 20 at 0.03 px, the rendered u-turn route lost key 11 to tracks slipped
+        a square (30 at 0.05 px kept it). The backward pass keeps ``_FB_CRIT``."""
         prm = self.prm
         a, b = (g, self._gray) if back else (self._gray, g)
         crit = _FB_CRIT if back else (cv2.TERM_CRITERIA_EPS + cv2.TERM_CRITERIA_COUNT,
