@@ -279,3 +279,31 @@ def test_tree_answers_as_a_brute_force_search():
     d_pp = np.linalg.norm(p[:, None] - p[None], axis=2)
     want = {(a, b) for a, b in zip(*np.nonzero(d_pp <= 3.0), strict=True) if a < b}
     assert {tuple(x) for x in tree.pairs(3.0)} == want and (10, 11) in want
+
+
+def test_the_forward_lk_criteria_are_the_scenarios_and_the_backward_pass_keeps_its_own(plant,
+                                                                                       monkeypatch):
+    """vision.lk_iterations and vision.lk_eps_px reach the forward Lucas-Kanade pass; the
+    forward-backward check keeps 30 iterations at 0.01 px."""
+    import cv2
+
+    from epivs_mj.rendered import params_of
+
+    prm = params_of(scenario.load(Path(__file__).parent.parent / "scenarios" / "rendered" /
+                                  "lab_direct.toml", ["vision.lk_iterations=7", "vision.lk_eps_px=0.2"]))
+    assert (prm.lk_iterations, prm.lk_eps_px) == (7, 0.2)
+    assert (vision.VisionParams().lk_iterations, vision.VisionParams().lk_eps_px) == (30, 0.01)
+    seen = []
+    lk = cv2.calcOpticalFlowPyrLK
+
+    def spy(*args, **kwargs):
+        seen.append(kwargs["criteria"][1:])
+        return lk(*args, **kwargs)
+
+    monkeypatch.setattr(cv2, "calcOpticalFlowPyrLK", spy)
+    plant.reset(Pose(0.8, -2.5, math.radians(10.0)))
+    tr = vision.Tracker(prm)
+    tr.start(plant.render())
+    tr._lk(tr._gray, tr.pts)
+    tr._lk(tr._gray, tr.pts, back=True)
+    assert seen == [(7, 0.2), (30, 0.01)]
