@@ -11,7 +11,10 @@ Measures, each the median of ``--repeats``:
   (frames rendered one ahead in a render worker, the default at this 100 ms latency) and
   in-process (one repeat), each with its ratio to the bare frame; the
   period's total is the wall time of a 6 s run less that of a 3 s run over their difference in
-  periods, so that neither the renderer's start nor the start images (I3, I1) are in it;
+  periods, so that neither the renderer's start nor the start images (I3, I1) are in it; the CPU
+  time per period of this process and of the render worker, taken the same way (``cpu_ms``), and
+  their sum over the machine's CPUs (``cpu_floor_ms``), the shortest period any schedule of that
+  work could reach here;
 * with ``--sweep-runs N``: a sweep of N ``points`` runs on the MuJoCo plant on 1 and on 2 workers
   (target: 2 workers at least 1.6x faster).
 
@@ -199,6 +202,37 @@ def _timed(obj: Any, name: str, sink: list[float]) -> Iterator[None]:
         setattr(obj, name, orig)
 
 
+def process_cpu_s(pid: int) -> float | None:
+    """CPU seconds (user + system) that process ``pid`` has used so far, from /proc (Linux); None
+    where there is no /proc entry to read."""
+    try:
+        with open(f"/proc/{pid}/stat") as f:
+            fields = f.read().rsplit(")", 1)[1].split()
+    except (OSError, IndexError):
+        return None
+    return (int(fields[11]) + int(fields[12])) / os.sysconf("SC_CLK_TCK")
+
+
+@contextlib.contextmanager
+def _worker_cpu(sink: list[float]) -> Iterator[None]:
+    """Record each render worker's CPU seconds (``process_cpu_s``) just before it is closed."""
+    from .render_worker import RenderWorker
+
+    close = RenderWorker.close
+
+    def wrapper(self: RenderWorker) -> None:
+        cpu = process_cpu_s(self.pid) if self.pid is not None else None
+        if cpu is not None:
+            sink.append(cpu)
+        close(self)
+
+    RenderWorker.close = wrapper
+    try:
+        yield
+    finally:
+        RenderWorker.close = close
+
+
 @contextlib.contextmanager
 def _render_worker(on: bool) -> Iterator[None]:
     """Frames one ahead in a render worker (``on``, the default at 100 ms latency) or in-process."""
@@ -236,6 +270,7 @@ def _rendered_loop(repeats: int) -> dict[str, Any]:
     stages: dict[str, list[float]] = {k: [] for k in ("physics", "render", "tracking", "estimation",
                                                        "control", "recording", "period")}
     rtf, stop = [], ""
+    cpu_ms: dict[str, list[float]] = {"main": [], "render worker": []}
     with scratch() as tmp:
         for r in range(max(1, min(repeats, 3))):
             physics: list[float] = []
@@ -256,14 +291,21 @@ def _rendered_loop(repeats: int) -> dict[str, Any]:
 
             # A run of half the length first: the difference of the two is the cost of the periods
             # alone, without the renderer's start and the start images (I3, I1).
-            half = loop.run(_scn({**RENDERED, "duration_s": RENDERED["duration_s"] / 2}),
-                            Path(tmp) / f"h{r}")
-            loop.make_plant = timed_plant
-            try:
-                with _timed(record.LogWriter, "write", writes):
-                    m = loop.run(_scn(RENDERED), Path(tmp) / f"r{r}")
-            finally:
-                loop.make_plant = make_plant
+            cpu: list[float] = []  # this process's CPU of each run, then its worker's
+            worker_cpu: list[float] = []
+            with _worker_cpu(worker_cpu):
+                c0 = time.process_time()
+                half = loop.run(_scn({**RENDERED, "duration_s": RENDERED["duration_s"] / 2}),
+                                Path(tmp) / f"h{r}")
+                cpu.append(time.process_time() - c0)
+                loop.make_plant = timed_plant
+                try:
+                    with _timed(record.LogWriter, "write", writes):
+                        c0 = time.process_time()
+                        m = loop.run(_scn(RENDERED), Path(tmp) / f"r{r}")
+                        cpu.append(time.process_time() - c0)
+                finally:
+                    loop.make_plant = make_plant
             stop = m["stop_reason"]
             if m["steps"] == 0:
                 return {"available": False, "error": f"{stop}: {m['message']}",
@@ -277,16 +319,23 @@ def _rendered_loop(repeats: int) -> dict[str, Any]:
             steps = m["steps"]
             per["physics"] = sum(physics) / max(1, len(physics))
             per["recording"] = 2.0 * sum(writes) / max(1, len(writes))  # log.csv + timing.csv rows
-            per["period"] = ((m["wall_time_s"] - half["wall_time_s"]) * 1e3
-                             / max(1, steps - half["steps"]))
+            periods = max(1, steps - half["steps"])
+            per["period"] = (m["wall_time_s"] - half["wall_time_s"]) * 1e3 / periods
             for k, v in per.items():
                 stages[k].append(v)
+            cpu_ms["main"].append((cpu[1] - cpu[0]) * 1e3 / periods)
+            if len(worker_cpu) == 2:  # pipelined: each run's render worker
+                cpu_ms["render worker"].append((worker_cpu[1] - worker_cpu[0]) * 1e3 / periods)
             rtf.append(1e3 / (RENDERED["camera"]["rate_hz"] * per["period"]))  # steady state
     med = {k: _median(v) for k, v in stages.items()}
     period = med.pop("period")
+    cpu = {k: _median(v) for k, v in cpu_ms.items() if v}
     return {"available": True, "stop_reason": stop, "stages_ms": med, "period_ms": period,
             "other_ms": period - sum(med.values()), "real_time_factor": _median(rtf),
-            "render_share": med["render"] / period if period > 0 else None}
+            "render_share": med["render"] / period if period > 0 else None,
+            # CPU per period of each process; no schedule of this work on the machine's CPUs can
+            # make a period shorter than its sum over their number
+            "cpu_ms": cpu, "cpu_floor_ms": sum(cpu.values()) / (os.cpu_count() or 1)}
 
 
 def open_loop_stages(repeats: int, periods: int = 10) -> dict[str, Any]:
@@ -415,6 +464,10 @@ def _text(res: dict[str, Any]) -> str:
             st = ", ".join(f"{k} {v:.2f}" for k, v in r["stages_ms"].items())
             lines.append(f"rendered loop, {what}, per period (ms): {st}; other {r['other_ms']:.2f}; "
                          f"total {r['period_ms']:.2f}, real-time factor {r['real_time_factor']:.2f}")
+            if r.get("cpu_ms"):
+                cpu = ", ".join(f"{k} {v:.2f}" for k, v in r["cpu_ms"].items())
+                lines.append(f"  CPU per period (ms): {cpu}; no schedule on {m['cpu_count']} CPUs beats "
+                             f"{r['cpu_floor_ms']:.2f}")
             if r.get("ratio_to_frame"):
                 lines.append(f"  period {r['period_ms']:.2f} ms / bare frame {r['bare_frame_ms']:.2f} ms "
                              f"= {r['ratio_to_frame']:.2f}x (target 1.5x)")
