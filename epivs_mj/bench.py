@@ -291,8 +291,8 @@ def _rendered_loop(repeats: int) -> dict[str, Any]:
 
             # A run of half the length first: the difference of the two is the cost of the periods
             # alone, without the renderer's start and the start images (I3, I1).
-            cpu: list[float] = []  # this process's CPU of each run, then its worker's
-            worker_cpu: list[float] = []
+            cpu: list[float] = []  # this process's CPU seconds in the half run and the full one
+            worker_cpu: list[float] = []  # and their render workers' (pipelined only)
             with _worker_cpu(worker_cpu):
                 c0 = time.process_time()
                 half = loop.run(_scn({**RENDERED, "duration_s": RENDERED["duration_s"] / 2}),

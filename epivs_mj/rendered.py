@@ -35,11 +35,12 @@ import cv2
 import numpy as np
 
 from . import render_worker
-from .fundamental import NO_PARALLAX, PLANAR_RMS_PX, PairEstimate, pair_epipoles
+from .fundamental import NO_PARALLAX, PairEstimate, pair_epipoles
 from .geometry import TARGET, Pose
 from .measures import EPIPOLES_ONLY, pnp_pose, scale_error
 from .render_worker import RenderWorker
 from .scenario import Scenario, estimator_of
+from .schema import AUTO
 from .sensing import Reading, SensingFailure, rms_distance, zoom_fields
 from .vision import Tracker, VisionParams, centred, detect_identified
 
@@ -55,8 +56,25 @@ def params_of(scn: Scenario) -> VisionParams:
     """Corner pipeline settings from the scenario's ``[vision]``; the codes of its ``scene``."""
     v = scn.vision
     return VisionParams(lk_window_px=v.lk_window_px, lk_levels=v.lk_levels,
-                        lk_iterations=v.lk_iterations, lk_eps_px=v.lk_eps_px, fb_max_px=v.fb_max_px,
+                        lk_iterations=v.lk_iterations, lk_eps_px=v.lk_eps_px,
+                        lk_predict=v.lk_predict, fb_max_px=v.fb_max_px,
                         redetect_every=v.redetect_every, layout=scn.scene)
+
+
+#: ``vision.no_parallax_px = "auto"``: at least this (px). Rendered corners are off their true
+#: image points by about 0.1 px (median) without any added noise; at 0.25 px, a robot 1-2 cm from a
+#: key's position, turned away from it, found 0.65 px of homography residual, and the epipoles of
+#: so short a baseline turned it the wrong way (the rendered u-turn route at a corner's key).
+RENDERED_NO_PARALLAX_PX = 0.5
+
+
+def no_parallax_px(scn: Scenario) -> float:
+    """The homography residual (RMS px) below which a pair has no parallax for ``scn``:
+    ``vision.no_parallax_px``, or for "auto" max(``RENDERED_NO_PARALLAX_PX``, 2.5
+    ``camera.noise_px``): above what the image noise alone leaves (about 2 noise_px RMS for noise
+    in both images)."""
+    v = scn.vision.no_parallax_px
+    return max(RENDERED_NO_PARALLAX_PX, 2.5 * scn.camera.noise_px) if v == AUTO else float(v)
 
 
 class Corners(NamedTuple):
@@ -99,9 +117,7 @@ class RenderedSensing:
         self.prm = params_of(scn)
         self.tracker = Tracker(self.prm)
         self.min_n = max(8, scn.vision.min_corners)
-        # The planar / no-parallax guard must sit above the homography residual that the image
-        # noise alone leaves (about 2 noise_px RMS for noise in both images).
-        self.planar_px = max(PLANAR_RMS_PX, 2.5 * self.noise)
+        self.planar_px = no_parallax_px(scn)
         self._i1 = self._i3 = self._i2 = Corners.empty()
         self._ar: Corners | None = None
         self._last: dict[str, tuple[float, float]] = {}

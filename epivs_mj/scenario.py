@@ -188,13 +188,17 @@ class VisionSpec:
                           "stops when the current image tracks fewer", ge=8, le=100_000)
     lk_window_px: int = _f(11, "Lucas-Kanade window size (px)", ge=5, le=101)
     lk_levels: int = _f(3, "Lucas-Kanade pyramid levels", ge=0, le=8)
-    lk_iterations: int = _f(30, "forward Lucas-Kanade: most iterations per pyramid level (fewer are "
-                            "cheaper, 10: a third less; the coarse levels of fast turns need them: "
-                            "with 10 the rendered u-turn route loses a key; the forward-backward "
-                            "check keeps 30)", ge=1, le=1000)
+    lk_iterations: int = _f(30, "forward Lucas-Kanade: most iterations per pyramid level (10 at "
+                            "lk_eps_px = 0.05: a call is a third cheaper, but with lk_predict a lab "
+                            "drive's tracking is no faster and the lab grid's e23, e32 are 3% "
+                            "worse; the forward-backward check keeps 30)", ge=1, le=1000)
     lk_eps_px: float = _f(0.01, "forward Lucas-Kanade: a pyramid level ends at a step below this (px "
                           "at that level; each track is re-refined to its corner after it; the "
                           "forward-backward check keeps 0.01)", gt=0.0, le=10.0)
+    lk_predict: bool = _f(True, "forward Lucas-Kanade starts each track at its position plus its "
+                          "displacement into the last frame (a new track: the median one); false: "
+                          "at its position (at 0.4 rad/s on the spot, 25 px a frame, that slips "
+                          "about 8x as many tracks a square off)")
     redetect_every: int = _f(3, "frames between re-detections and re-identifications of the corners "
                              "(lost ones come back, slipped tracks go); the frames between are "
                              "tracked only, but one whose tracking drops more than 4 tracks or "
@@ -205,6 +209,12 @@ class VisionSpec:
                           "new position)", gt=0.0, le=1000.0)
     max_jump_px: float = _f(200.0, "an epipole that moves more than this in one period (far from the "
                             "target) is flagged implausible and held (px)", gt=0.0, le=1e6)
+    no_parallax_px: float = _f(AUTO, "a pair whose corners a homography explains to within this RMS "
+                               "(px) has no parallax (a planar scene, a turn on the spot, views too "
+                               "close): no epipoles, and Reading.no_parallax23 for I2-I3; auto: "
+                               "max(0.5, 2.5 camera.noise_px) (the floor was 0.25 px: a robot 1-2 cm "
+                               "from a route key's position found 0.65 px and took the epipoles of "
+                               "so short a baseline)", gt=0.0, le=100.0, auto=True)
 
 
 def estimator_of(scn) -> str:

@@ -9,7 +9,9 @@ and Lucas-Kanade tracking from frame to frame. OpenCV lives here (and in ``funda
   identities, never by nearest neighbour.
 * ``Tracker``: id -> position, pyramidal Lucas-Kanade with a forward-backward check, sub-pixel
   re-refinement, and re-detection / re-identification of lost corners (every ``redetect_every``
-  frames, and on any frame that loses tracks).
+  frames, and on any frame that loses tracks). The forward pass starts each track at its position
+  plus its displacement into the last frame (``lk_predict``): in a turn the checkerboards' squares
+  repeat every 10-20 px, and a pass that starts 25 px short may settle one square off.
 
 Coordinates: OpenCV pixel coordinates (pixel centres on integers) inside this module; ``centred``
 converts them to pixels relative to the image centre ((W - 1) / 2, (H - 1) / 2), the coordinates of
@@ -68,6 +70,7 @@ class VisionParams:
     lk_levels: int = 3
     lk_iterations: int = 30  # forward Lucas-Kanade: most iterations per pyramid level
     lk_eps_px: float = 0.01  # and the step (px at that level) below which a level ends
+    lk_predict: bool = True  # start the forward pass at each track's last displacement (``flow``)
     fb_max_px: float = 0.5
     colour_tol: float = 0.15  # largest RGB residual (in [0, 1]) of a square colour classification
     min_gain: float = 0.5  # shading of the palette colours the classifier accepts (MuJoCo lighting)
@@ -376,6 +379,7 @@ class Tracker:
         self.prm = prm
         self.ids = np.empty(0, dtype=int)
         self.pts = np.empty((0, 2), np.float32)
+        self.flow = np.zeros((0, 2), np.float32)  # each track's displacement into this frame (px)
         self._gray: np.ndarray | None = None
         self._frame = 0
         self._since = 0  # frames since the last re-detection
@@ -397,9 +401,10 @@ class Tracker:
         ids = identify(rgb, pts, self.prm)
         keep = ids >= 0
         self.ids, self.pts, self._gray = ids[keep], pts[keep], g
+        self.flow = np.zeros_like(self.pts)
 
     def _check(self, rgb: np.ndarray, g: np.ndarray, ids: np.ndarray, pts: np.ndarray,
-               ok: np.ndarray | None = None) -> None:
+               ok: np.ndarray | None = None, flow: np.ndarray | None = None) -> None:
         """Re-detect; identify what is new and a rotating subset of the tracks; keep the rest.
 
         ``ok`` (M,) bool: the tracks that ``verified`` already passed at these positions (None:
@@ -459,6 +464,10 @@ class Tracker:
         self.added += len(new)
         self.ids = np.concatenate((ids[keep], new_ids[new]))
         self.pts = np.vstack((pts[keep].reshape(-1, 2), fresh[new])).astype(np.float32)
+        # A track keeps its displacement; a new one starts at the median of those kept.
+        flow = np.zeros((len(ids), 2), np.float32) if flow is None else flow.reshape(-1, 2)
+        moved = np.median(flow[keep], axis=0) if keep.any() else np.zeros(2)
+        self.flow = np.vstack((flow[keep], np.broadcast_to(moved, (len(new), 2)))).astype(np.float32)
 
     def _fresh(self, g: np.ndarray, tree: Tree | None) -> tuple[np.ndarray, np.ndarray]:
         """Detections (N, 2) float32 that are not at a track already (``tree``: a KD-tree of the
@@ -480,28 +489,35 @@ class Tracker:
         fresh[~coarse] = refine(g, raw[~coarse], prm.subpix_half)
         return fresh, coarse
 
-    def _lk(self, g: np.ndarray, p0: np.ndarray, back: bool = False) -> tuple[np.ndarray, np.ndarray]:
+    def _lk(self, g: np.ndarray, p0: np.ndarray, back: bool = False,
+            guess: np.ndarray | None = None) -> tuple[np.ndarray, np.ndarray]:
         """Pyramidal Lucas-Kanade of the points ``p0`` (N, 2) from the previous grey image into
-        ``g`` (``back``: from ``g`` into the previous one, the forward-backward check):
-        positions (N, 2) and found (N,) bool.
+        ``g`` (``back``: from ``g`` into the previous one, the forward-backward check), starting
+        at ``guess`` (N, 2) where given: positions (N, 2) and found (N,) bool.
 
         The forward pass stops at ``lk_iterations`` per level or a step under ``lk_eps_px``;
-        each track is re-refined to its saddle after it. Fewer iterations are cheaper (10 at
-        0.05 px: 3.2 ms a call on 550 tracks, against 4.8 ms at the default 30 at 0.01 px; the
-        refined positions 0.003 px apart on lab frames) but the coarse levels of a fast turn need
-        them: with 10, or 20 at 0.03 px, the rendered u-turn route lost key 11 to tracks slipped
-        a square (30 at 0.05 px kept it). The backward pass keeps ``_FB_CRIT``."""
+        each track is re-refined to its saddle after it. Fewer iterations are cheaper on a
+        call alone (10 at 0.05 px: 3.2 ms on 550 tracks, against 4.8 ms at the default 30 at
+        0.01 px), but a whole lab drive's tracking was no faster with them once the pass starts at
+        the predicted positions (``lk_predict``), and the lab grid's median e23 and e32 errors
+        were 3% larger. (The rendered u-turn route that lost a key with 10 lost it at a corner
+        whose pair had too little parallax, for any change of the tracks: the no-parallax floor,
+        ``vision.no_parallax_px``.) The backward pass keeps ``_FB_CRIT``."""
         prm = self.prm
         a, b = (g, self._gray) if back else (self._gray, g)
         crit = _FB_CRIT if back else (cv2.TERM_CRITERIA_EPS + cv2.TERM_CRITERIA_COUNT,
                                       prm.lk_iterations, prm.lk_eps_px)
+        start = None if guess is None else np.array(guess, dtype=np.float32).reshape(-1, 1, 2)
         p, st, _ = cv2.calcOpticalFlowPyrLK(
-            a, b, np.ascontiguousarray(p0, dtype=np.float32).reshape(-1, 1, 2), None,
-            winSize=(prm.lk_window_px, prm.lk_window_px), maxLevel=prm.lk_levels, criteria=crit)
+            a, b, np.ascontiguousarray(p0, dtype=np.float32).reshape(-1, 1, 2), start,
+            winSize=(prm.lk_window_px, prm.lk_window_px), maxLevel=prm.lk_levels, criteria=crit,
+            flags=0 if guess is None else cv2.OPTFLOW_USE_INITIAL_FLOW)
         return p.reshape(-1, 2), st.ravel() == 1
 
-    def _follow(self, rgb: np.ndarray, g: np.ndarray) -> tuple[np.ndarray, np.ndarray, np.ndarray]:
-        """The tracks in the new frame: (ids, sub-pixel positions, verified), the lost ones dropped.
+    def _follow(self, rgb: np.ndarray,
+                g: np.ndarray) -> tuple[np.ndarray, np.ndarray, np.ndarray, np.ndarray]:
+        """The tracks in the new frame: (ids, sub-pixel positions, verified, displacements), the
+        lost ones dropped.
 
         Forward Lucas-Kanade, then re-refinement to the saddle. A track that still shows its own
         code there (``verified``) is kept as it is; only the others get the backward pass and are
@@ -509,7 +525,7 @@ class Tracker:
         pass or outside the image is dropped."""
         prm = self.prm
         p0 = self.pts.reshape(-1, 2)
-        p1, good = self._lk(g, p0)
+        p1, good = self._lk(g, p0, guess=p0 + self.flow if prm.lk_predict else None)
         hgt, wid = g.shape
         good &= (p1[:, 0] >= 0) & (p1[:, 0] <= wid - 1) & (p1[:, 1] >= 0) & (p1[:, 1] <= hgt - 1)
         ids, p0 = self.ids[good], p0[good]
@@ -521,25 +537,25 @@ class Tracker:
             back &= np.linalg.norm(pb - p0[doubt], axis=1) <= prm.fb_max_px
             keep = np.ones(len(ids), dtype=bool)
             keep[doubt] = back
-            ids, pts, ok = ids[keep], pts[keep], ok[keep]
+            ids, pts, ok, p0 = ids[keep], pts[keep], ok[keep], p0[keep]
         self.dropped_fb += len(self.ids) - len(ids)
-        return ids, pts, ok
+        return ids, pts, ok, pts - p0
 
     def update(self, rgb: np.ndarray) -> None:
         """Follow the tracked corners into the new frame ``rgb`` and re-find lost ones."""
         prm = self.prm
         g = gray(rgb)
-        ids, pts = self.ids, self.pts
+        ids, pts, flow = self.ids, self.pts, self.flow
         ok = None
         if len(ids) and self._gray is not None:
-            ids, pts, ok = self._follow(rgb, g)
+            ids, pts, ok, flow = self._follow(rgb, g)
         self._frame += 1
         self._since += 1
         lost = len(self.ids) - len(ids) > prm.redetect_lost or (
             ok is not None and len(ok) - int(ok.sum()) > prm.redetect_unverified)
         if self._since < prm.redetect_every and not lost:  # tracking only this frame
-            self.ids, self.pts, self._gray = ids, pts.astype(np.float32), g
+            self.ids, self.pts, self.flow, self._gray = ids, pts.astype(np.float32), flow, g
             return
         self._since = 0
-        self._check(rgb, g, ids, pts, ok)
+        self._check(rgb, g, ids, pts, ok, flow)
         self._gray = g

@@ -80,7 +80,9 @@ def test_every_paper_scenario_makes_a_conforming_env(path: Path) -> None:
 def test_rendered_sensing_gives_epipoles() -> None:
     pytest.importorskip("epivs_mj.rendered")
     lab = Path(__file__).resolve().parents[1] / "scenarios" / "rendered" / "lab_direct.toml"
-    env = envmod.make(lab, ["duration_s=0.3"], image=False)
+    # 0.8 s: I1-I2 needs about 0.5 s of driving at 0.3 m/s before its corners show parallax
+    # above the no-parallax floor (vision.no_parallax_px)
+    env = envmod.make(lab, ["duration_s=0.8"], image=False)
     ts = env.reset()
     assert ts.observation["epipoles_valid"][[0, 1, 5, 6]].all()  # e23, e32, e13, e31
     seen = np.zeros(len(envmod.EPIPOLES), dtype=bool)

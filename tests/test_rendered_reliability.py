@@ -79,6 +79,9 @@ def test_a_stop_short_of_the_target_is_not_called_converged(tmp_path):
                  tmp_path)  # the divergence guard (tests/test_loop.py) off: this tests the arrival check
     assert m["stop_reason"] == "stopped_short" and not m["converged"], m["message"]
     # 2.91 m short with the identification of 857cc0f, whose e23 was up to 51 px off in the first
-    # 6 s here; 0.88 m since tracks keep their identity (e23 within 1.8 px there).
-    assert m["final_error"]["position_m"] > 0.5
+    # 6 s here; 0.88 m since tracks keep their identity (e23 within 1.8 px there); 0.28 m with
+    # vision.lk_predict and the 0.5 px no-parallax floor together (3.17 m and 3.27 m with either
+    # alone): where this stop falls moves with the tracks' sub-pixel positions; that it falls
+    # short of the target (which a converged run reaches within 3 cm) and is named so holds.
+    assert m["final_error"]["position_m"] > 0.1
     assert "px RMS from the target image" in m["message"]

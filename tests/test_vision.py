@@ -223,10 +223,10 @@ def test_backward_pass_only_on_tracks_that_fail_verification(plant, monkeypatch)
     backward = []
     lk = vision.Tracker._lk
 
-    def counted(self, g, p0, back=False):
+    def counted(self, g, p0, back=False, guess=None):
         if back:
             backward.append(len(p0))
-        return lk(self, g, p0, back)
+        return lk(self, g, p0, back, guess)
 
     monkeypatch.setattr(vision.Tracker, "_lk", counted)
     tr.update(img)
@@ -290,8 +290,10 @@ def test_the_forward_lk_criteria_are_the_scenarios_and_the_backward_pass_keeps_i
     from epivs_mj.rendered import params_of
 
     prm = params_of(scenario.load(Path(__file__).parent.parent / "scenarios" / "rendered" /
-                                  "lab_direct.toml", ["vision.lk_iterations=7", "vision.lk_eps_px=0.2"]))
-    assert (prm.lk_iterations, prm.lk_eps_px) == (7, 0.2)
+                                  "lab_direct.toml", ["vision.lk_iterations=7", "vision.lk_eps_px=0.2",
+                                                      "vision.lk_predict=false"]))
+    assert (prm.lk_iterations, prm.lk_eps_px, prm.lk_predict) == (7, 0.2, False)
+    assert vision.VisionParams().lk_predict
     assert (vision.VisionParams().lk_iterations, vision.VisionParams().lk_eps_px) == (30, 0.01)
     seen = []
     lk = cv2.calcOpticalFlowPyrLK
@@ -307,3 +309,53 @@ def test_the_forward_lk_criteria_are_the_scenarios_and_the_backward_pass_keeps_i
     tr._lk(tr._gray, tr.pts)
     tr._lk(tr._gray, tr.pts, back=True)
     assert seen == [(7, 0.2), (30, 0.01)]
+
+
+def test_a_fast_turn_is_followed_from_each_tracks_last_displacement(plant):
+    """vision.lk_predict: at 0.4 rad/s on the spot (about 25 px of flow a frame at 10 Hz), the
+    forward pass that starts at each track's last displacement slips far fewer tracks onto a
+    neighbouring square than one that starts at the track's position, and keeps them on their
+    projected corners; the displacement it keeps is the turn's (a camera on the rotation axis:
+    about alpha dphi, the same for every corner near the centre)."""
+    runs = {}
+    for predict in (True, False):
+        plant.reset(Pose(0.8, -2.5, math.radians(10.0)))
+        tr = vision.Tracker(vision.VisionParams(lk_predict=predict))
+        tr.start(plant.render())
+        on_corner = []
+        for _ in range(6):
+            phi = plant.pose().phi
+            plant.set_command(0.0, 0.4)
+            plant.step(50)
+            tr.update(plant.render())
+            p = plant.pose()
+            uv, _ = CAM.project(p, patterns.pattern_corners()[tr.ids])
+            err = np.linalg.norm(vision.centred(tr.pts, CAM.width, CAM.height) - uv, axis=1)
+            on_corner.append(np.mean(err <= 1.0))
+        runs[predict] = tr, min(on_corner), p.phi - phi
+    (pred, pred_ok, dphi), (plain, plain_ok, _) = runs[True], runs[False]
+    print(f"slipped: {pred.dropped_id} predicted, {plain.dropped_id} not; on their corners: "
+          f"{pred_ok:.3f}, {plain_ok:.3f}")
+    assert pred.dropped_id < 0.5 * plain.dropped_id
+    assert pred_ok >= 0.99 and len(pred) >= 500
+    near = np.linalg.norm(vision.centred(pred.pts, CAM.width, CAM.height), axis=1) < 100.0
+    assert np.median(pred.flow[near, 0]) == pytest.approx(CAM.alpha * dphi, abs=1.5)
+
+
+def test_two_views_2_cm_apart_have_no_parallax_at_the_auto_floor(plant):
+    """vision.no_parallax_px = auto: max(0.5, 2.5 camera.noise_px). Two noise-free rendered views
+    2 cm apart and turned 10 deg leave about 0.47 px of homography residual: a pair without
+    parallax at the auto floor, a pair with epipoles at the old 0.25 px."""
+    from epivs_mj.fundamental import NO_PARALLAX
+    from epivs_mj.rendered import no_parallax_px
+
+    assert no_parallax_px(_rendered_scn()) == 0.5
+    assert no_parallax_px(_rendered_scn(camera={"noise_px": 0.5})) == 1.25
+    assert no_parallax_px(_rendered_scn(vision={"no_parallax_px": 0.25})) == 0.25
+    a = observe(plant, Pose(0.8, -2.5, math.radians(10.0)))
+    b = observe(plant, Pose(0.82, -2.5, math.radians(20.0)))
+    ks = sorted(a[1].keys() & b[1].keys())
+    pa, pb = np.array([a[1][k] for k in ks]), np.array([b[1][k] for k in ks])
+    assert pair_epipoles(pa, pb, "magsac", planar_px=no_parallax_px(_rendered_scn())).reason == \
+        NO_PARALLAX
+    assert pair_epipoles(pa, pb, "magsac", planar_px=0.25).valid
