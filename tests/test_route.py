@@ -173,6 +173,19 @@ def test_the_shipped_u_turn_repeats_on_rendered_images(tmp_path, noise):
     assert r["max_deviation_m"] <= 0.25
 
 
+@pytest.mark.slow
+def test_the_shipped_loop_repeats_on_noise_free_rendered_images(tmp_path):
+    """The shipped route/loop (16 m, four turns) as shipped: rendered, no corner noise. With a
+    no-parallax floor of 0.25 px (vision.no_parallax_px before auto = 0.5) the I2-I3 epipoles
+    jumped by more than 200 px for a second near key 2 and the run ended lost_key there, as the
+    u-turn's corner key did (a pair of too short a baseline taken as one with parallax)."""
+    m = loop.run(scenario.load(ROOT / "scenarios" / "route" / "loop.toml"), tmp_path)
+    r = m["route"]
+    assert m["stop_reason"] == "converged", m["message"]
+    assert r["keys_reached"] == r["keys_total"] >= 20
+    assert m["final_error"]["position_m"] <= 0.05 and r["max_deviation_m"] <= 0.25
+
+
 def test_a_teach_into_a_wall_ends_as_teach_failed(tmp_path):
     scn = _scn(plant="mujoco", **{"route.waypoints": [[1.4, 0.0], [1.4, 6.0]]})
     m = loop.run(scn, tmp_path)
