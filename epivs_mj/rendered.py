@@ -62,9 +62,9 @@ def params_of(scn: Scenario) -> VisionParams:
 
 
 #: ``vision.no_parallax_px = "auto"``: at least this (px). Rendered corners are off their true
-#: image points by about 0.1 px (median) without any added noise; at 0.25 px, a robot 1-2 cm from a
-#: key's position, turned away from it, found 0.65 px of homography residual, and the epipoles of
-#: so short a baseline turned it the wrong way (the rendered u-turn route at a corner's key).
+#: image points by about 0.1 px (median) without any added noise; at 0.25 px, a robot 2.3 cm from a
+#: key's position, turned 16 deg from its view, found 0.65 px of homography residual, and the
+#: epipoles of so short a baseline turned it the wrong way (the rendered u-turn route's corner key).
 RENDERED_NO_PARALLAX_PX = 0.5
 
 

@@ -212,7 +212,7 @@ class VisionSpec:
     no_parallax_px: float = _f(AUTO, "a pair whose corners a homography explains to within this RMS "
                                "(px) has no parallax (a planar scene, a turn on the spot, views too "
                                "close): no epipoles, and Reading.no_parallax23 for I2-I3; auto: "
-                               "max(0.5, 2.5 camera.noise_px) (the floor was 0.25 px: a robot 1-2 cm "
+                               "max(0.5, 2.5 camera.noise_px) (the floor was 0.25 px: a robot 2.3 cm "
                                "from a route key's position found 0.65 px and took the epipoles of "
                                "so short a baseline)", gt=0.0, le=100.0, auto=True)
 

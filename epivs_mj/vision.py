@@ -362,7 +362,8 @@ def detect_identified(rgb: np.ndarray, prm: VisionParams = VisionParams()) -> di
 
 
 class Tracker:
-    """Identified corners followed from frame to frame: ``ids`` (M,) and ``pts`` (M, 2).
+    """Identified corners followed from frame to frame: ``ids`` (M,), ``pts`` (M, 2) and ``flow``
+    (M, 2), each one's displacement into the current frame (``lk_predict``).
 
     ``start`` detects and identifies; ``update`` tracks with pyramidal Lucas-Kanade
     (``cv2.calcOpticalFlowPyrLK``), re-refines each track to the saddle (no drift), drops tracks
