@@ -405,11 +405,11 @@ class Tracker:
         self.flow = np.zeros_like(self.pts)
 
     def _check(self, rgb: np.ndarray, g: np.ndarray, ids: np.ndarray, pts: np.ndarray,
-               ok: np.ndarray | None = None, flow: np.ndarray | None = None) -> None:
+               flow: np.ndarray, ok: np.ndarray | None = None) -> None:
         """Re-detect; identify what is new and a rotating subset of the tracks; keep the rest.
 
-        ``ok`` (M,) bool: the tracks that ``verified`` already passed at these positions (None:
-        verify them here).
+        ``flow`` (M, 2): the tracks' displacements into this frame; ``ok`` (M,) bool: the tracks
+        that ``verified`` already passed at these positions (None: verify them here).
 
         Tracked corners keep their identity. A detection farther than ``min_distance`` from every
         track is new: it is identified (``_fresh``: at whole pixels where it is far from
@@ -466,7 +466,6 @@ class Tracker:
         self.ids = np.concatenate((ids[keep], new_ids[new]))
         self.pts = np.vstack((pts[keep].reshape(-1, 2), fresh[new])).astype(np.float32)
         # A track keeps its displacement; a new one starts at the median of those kept.
-        flow = np.zeros((len(ids), 2), np.float32) if flow is None else flow.reshape(-1, 2)
         moved = np.median(flow[keep], axis=0) if keep.any() else np.zeros(2)
         self.flow = np.vstack((flow[keep], np.broadcast_to(moved, (len(new), 2)))).astype(np.float32)
 
@@ -558,5 +557,5 @@ class Tracker:
             self.ids, self.pts, self.flow, self._gray = ids, pts.astype(np.float32), flow, g
             return
         self._since = 0
-        self._check(rgb, g, ids, pts, ok, flow)
+        self._check(rgb, g, ids, pts, flow, ok)
         self._gray = g
