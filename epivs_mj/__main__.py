@@ -2,7 +2,7 @@
 
 import sys
 
-from .cli import main
+from epivs_mj.cli import main
 
 if __name__ == "__main__":  # not when a spawned process (the render worker) imports it
     sys.exit(main())

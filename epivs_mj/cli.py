@@ -19,12 +19,14 @@ import time
 from pathlib import Path
 from typing import TYPE_CHECKING
 
+from epivs_mj.config import shipped
+
 # Only the standard library here: ``main`` starts a rendered run's render worker before the
 # scenario and the simulation are imported (``render_worker.prestart``).
-from . import plot_worker, record, shipped
+from epivs_mj.outputs import plot_worker, record
 
 if TYPE_CHECKING:
-    from .scenario import Scenario
+    from epivs_mj.config.scenario import Scenario
 
 EXIT_CONVERGED, EXIT_NOT_CONVERGED, EXIT_BAD_INPUT = 0, 1, 2
 
@@ -57,7 +59,7 @@ class _Signals:
 def _run(scn: Scenario, out: Path, args: argparse.Namespace) -> tuple[dict, int | None]:
     """The run itself, with its progress bar and signal handling; returns its metrics and the
     signal that stopped it (None if none did)."""
-    from .loop import run
+    from epivs_mj.run.loop import run
 
     video = out / "video.mp4" if args.video else None
     progress = None
@@ -81,7 +83,7 @@ def _run(scn: Scenario, out: Path, args: argparse.Namespace) -> tuple[dict, int 
 def _scenario(args: argparse.Namespace) -> Scenario:
     """The scenario ``args.scenario`` names (a file or a shipped name), ``--set`` applied and
     checked runnable."""
-    from .scenario import check_runnable, load
+    from epivs_mj.config.scenario import check_runnable, load
 
     path = shipped.resolve(args.scenario)
     scn = load(path, args.set)
@@ -95,7 +97,7 @@ def cmd_run(args: argparse.Namespace) -> int:
         raise BadInput(f"--video-fps: must be > 0, got {args.video_fps:g}")
     out = record.prepare_out(args.out)
     t0 = time.perf_counter()
-    # imports matplotlib while the run goes on, then draws the plots (epivs_mj.plot_worker)
+    # imports matplotlib while the run goes on, then draws the plots (epivs_mj.outputs.plot_worker)
     plotter = None if args.no_plots else plot_worker.start()
     try:
         metrics, signum = _run(scn, out, args)
@@ -125,7 +127,7 @@ def cmd_run(args: argparse.Namespace) -> int:
 
 def cmd_teach(args: argparse.Namespace) -> int:
     """Drive a route's waypoints and store its key images (``epivs_mj.route.teach``)."""
-    from .route import TeachError, teach
+    from epivs_mj.route.teach import TeachError, teach
 
     scn = _scenario(args)
     if not scn.route.waypoints:
@@ -154,7 +156,7 @@ def cmd_plot(args: argparse.Namespace) -> int:
 
 
 def cmd_keys(args: argparse.Namespace) -> int:
-    from .scenario import keys_markdown
+    from epivs_mj.config.scenario import keys_markdown
 
     print(keys_markdown(), end="")
     return 0
@@ -192,7 +194,7 @@ def version() -> str:
     try:
         return dist_version("epivs-mj")
     except PackageNotFoundError:  # pragma: no cover - a checkout on sys.path, not installed
-        from . import __version__
+        from epivs_mj import __version__
 
         return __version__
 
@@ -263,7 +265,7 @@ def build_parser(argv: list[str] | None = None) -> argparse.ArgumentParser:
     command = next((a for a in argv or () if not a.startswith("-")), None)
     if command not in OWN_COMMANDS:  # a module's command, a typo, or --help: all of them
         for name in MODULE_COMMANDS:
-            importlib.import_module(f"{__package__}.{name}").add_parser(sub)
+            importlib.import_module(f"{__package__}.studies.{name}").add_parser(sub)
     return p
 
 
@@ -272,22 +274,22 @@ def main(argv: list[str] | None = None) -> int:
     parser = build_parser(argv)
     args = parser.parse_args(argv)
     if args.func is cmd_run:  # its render worker imports while this process reads the scenario
-        from .render_worker import prestart
+        from epivs_mj.world.render_worker import prestart
 
         prestart(args.scenario, args.set)
     try:
         return _dispatch(args)
     finally:
         if args.func is cmd_run:
-            from .render_worker import drop_prestarted
+            from epivs_mj.world.render_worker import drop_prestarted
 
             drop_prestarted()
 
 
 def _dispatch(args: argparse.Namespace) -> int:
     """Run the command; bad input is one line and exit 2."""
-    from .route import RouteError
-    from .scenario import ScenarioError
+    from epivs_mj.config.keys import RouteError
+    from epivs_mj.config.scenario import ScenarioError
 
     try:
         return args.func(args)

@@ -19,7 +19,7 @@ Observations (``OrderedDict``):
   relative to the image centre), NaN replaced by 0; ``epipoles_valid`` (7,) bool marks the finite
   ones. e13, e31 are the constant I1-I3 epipoles the controller is reset with. I2ar is stored, as
   the loop does on the controller's request, at the first period with t >= ``controller.T_s``.
-  Absent when ``sensing = "rendered"`` and ``epivs_mj.rendered`` is not available.
+  Absent when ``sensing = "rendered"`` and ``epivs_mj.sensing.rendered`` is not available.
 * ``image`` (H, W, 3) uint8: the onboard camera (only with ``image=True``).
 * ``wheel_speeds`` (4,): (left commanded, right commanded, left achieved, right achieved) rad/s.
 
@@ -50,13 +50,15 @@ from dm_control.rl import control  # noqa: E402
 from dm_control.suite import base  # noqa: E402
 from dm_env import specs  # noqa: E402
 
-from . import shipped  # noqa: E402
-from .controller import saturate  # noqa: E402
-from .geometry import Pose, wrap_angle  # noqa: E402
-from .loop import make_plant, make_sensing  # noqa: E402
-from .plant_mujoco import MujocoPlant  # noqa: E402
-from .scenario import Scenario, ScenarioError, check_runnable, load  # noqa: E402
-from .sensing import Reading, Sensing, SensingFailure  # noqa: E402
+from epivs_mj.config import shipped  # noqa: E402
+from epivs_mj.config.scenario import Scenario, ScenarioError, check_runnable, load  # noqa: E402
+from epivs_mj.geometry import Pose, wrap_angle  # noqa: E402
+from epivs_mj.laws import needs_of  # noqa: E402
+from epivs_mj.laws.command import saturate  # noqa: E402
+from epivs_mj.sensing.factory import make_sensing  # noqa: E402
+from epivs_mj.sensing.reading import Reading, Sensing, SensingFailure  # noqa: E402
+from epivs_mj.world.plant_mujoco import MujocoPlant  # noqa: E402
+from epivs_mj.world.plants import make_plant  # noqa: E402
 
 #: Metres of reward per radian of heading error.
 HEADING_WEIGHT = 1.0
@@ -242,15 +244,15 @@ class Environment(control.Environment):
 
 
 def _sensing(scn: Scenario, plant: MujocoPlant, rng: np.random.Generator) -> Sensing | None:
-    """The scenario's sensing, or None for ``rendered`` when ``epivs_mj.rendered`` is missing."""
+    """The scenario's sensing, or None for ``rendered`` when ``epivs_mj.sensing.rendered`` is missing."""
     if scn.sensing == "rendered":
         try:
-            import epivs_mj.rendered  # noqa: F401
+            import epivs_mj.sensing.rendered  # noqa: F401
         except ModuleNotFoundError:
-            warnings.warn("sensing = 'rendered' but epivs_mj.rendered is missing: no epipoles observed",
-                          stacklevel=3)
+            warnings.warn("sensing = 'rendered' but epivs_mj.sensing.rendered is missing: no epipoles "
+                          "observed", stacklevel=3)
             return None
-    return make_sensing(scn, plant, rng)
+    return make_sensing(scn, plant, rng, needs=needs_of(scn))
 
 
 def make(scenario_path: str | Path, overrides: list[str] | None = None, *, image: bool = True,
@@ -294,7 +296,7 @@ def make_gym(scenario: str | Path, overrides: list[str] | None = None, *, image:
     ``reset(seed=...)`` also reseeds the sensing noise. ``render_mode="rgb_array"`` renders the
     scene's overview camera. See ``epivs_mj.gymnasium_env``.
     """
-    from .gymnasium_env import EpipolarGymEnv
+    from epivs_mj.gymnasium_env import EpipolarGymEnv
 
     return EpipolarGymEnv(make(scenario, overrides, image=image, random_state=random_state),
                           render_mode=render_mode)

@@ -8,6 +8,9 @@ Gymnasium's five-tuple. This subclass adds what the wrapper cannot know about th
 * ``metadata["render_fps"]`` is the control rate, one frame per step;
 * ``render_mode="rgb_array"`` renders the scene's ``overview`` camera with the plant's renderer
   (the one that renders the onboard images).
+
+It knows the environment only through dm_control's interface and the two names above
+(``task.reseed``, ``physics.plant``): ``epivs_mj.env`` imports it, not the other way round.
 """
 
 from __future__ import annotations
@@ -15,13 +18,12 @@ from __future__ import annotations
 from typing import Any
 
 import numpy as np
+from dm_control.rl.control import Environment
 from shimmy.dm_control_compatibility import DmControlCompatibilityV0
-
-from .env import Environment
 
 
 class EpipolarGymEnv(DmControlCompatibilityV0):
-    """Gymnasium environment over ``epivs_mj.env.Environment``."""
+    """Gymnasium environment over an ``epivs_mj.env.Environment`` (``epivs_mj.env.make``)."""
 
     metadata = {"render_modes": ["rgb_array"], "render_fps": 10}
 

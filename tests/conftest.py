@@ -53,7 +53,7 @@ def cli():
 @pytest.fixture(scope="session")
 def render_backend() -> str:
     """The off-screen GL backend of this machine; skips the test where none renders."""
-    from epivs_mj.rendering import RenderBackendError, select_backend
+    from epivs_mj.world.rendering import RenderBackendError, select_backend
 
     try:
         return select_backend()

@@ -20,9 +20,9 @@ from pathlib import Path
 ROOT = Path(__file__).resolve().parents[1]
 sys.path.insert(0, str(ROOT))
 
-from epivs_mj.loop import run  # noqa: E402
-from epivs_mj.scenario import LAWS, load  # noqa: E402
-from epivs_mj.sweep import RandomStarts  # noqa: E402
+from epivs_mj.config.scenario import LAWS, load  # noqa: E402
+from epivs_mj.run.loop import run  # noqa: E402
+from epivs_mj.studies.sweep import RandomStarts  # noqa: E402
 
 FIG5 = sorted((ROOT / "scenarios" / "paper").glob("fig5_*.toml"))
 RANDOM = RandomStarts(n=20, seed=12, x=(-6.0, 6.0), z=(-16.0, -4.0), heading_off_deg=(-30.0, 30.0),

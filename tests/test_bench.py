@@ -9,7 +9,7 @@ import sys
 import pytest
 
 from epivs_mj import cli
-from epivs_mj.bench import process_cpu_s
+from epivs_mj.studies.bench import process_cpu_s
 
 
 def _main(argv: list[str]) -> int:

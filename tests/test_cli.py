@@ -5,7 +5,7 @@ import json
 import pytest
 from conftest import SCENARIOS
 
-from epivs_mj.record import COLUMNS
+from epivs_mj.outputs.record import COLUMNS
 
 DIRECT = str(SCENARIOS / "paper" / "fig5_case1_direct.toml")
 

@@ -1,4 +1,5 @@
-"""``epivs_mj.compare``: compare.md from known rows and logs, the claims' rules, the plots, the hook."""
+"""``epivs_mj.studies.compare``: compare.md from known rows and logs, the claims' rules, the plots,
+the hook."""
 
 from __future__ import annotations
 
@@ -9,7 +10,8 @@ from pathlib import Path
 import pytest
 from conftest import SCENARIOS
 
-from epivs_mj import cli, compare, sweep
+from epivs_mj import cli
+from epivs_mj.studies import compare, sweep
 
 LAWS = ("becerra2011", "becerra2008", "mariottini2007", "pbvs")
 SINGULAR = (4.0, -8.0, math.degrees(math.atan2(4.0, 8.0)))  # Fig. 5 case 2
@@ -213,7 +215,7 @@ STUDIES = SCENARIOS / "studies"
 def _study(tmp_path: Path, name: str) -> sweep.Sweep:
     """A comparison study through the sweep schema; without ``controller.law`` in the scenario schema
     (before the law interface) the law line is left out and the rest must still load."""
-    from epivs_mj.scenario import schema_rows
+    from epivs_mj.config.scenario import schema_rows
 
     path = STUDIES / name
     if "controller.law" in {row[0] for row in schema_rows()}:
@@ -238,7 +240,7 @@ def test_compare_laws_has_the_fig5_starts_and_loads_against_the_sweep_schema(tmp
 
 
 def test_compare_laws_rendered_starts_lie_in_the_rendered_workspace(tmp_path):
-    from epivs_mj.patterns import rendered_workspace
+    from epivs_mj.world.patterns import rendered_workspace
 
     sw = _study(tmp_path, "compare_laws_rendered.toml")
     starts = sw.start_list()

@@ -6,9 +6,9 @@ from dataclasses import replace
 
 import pytest
 
-from epivs_mj import controller as c
 from epivs_mj.geometry import TARGET, Pose, epipole
-from epivs_mj.plant import KinematicPlant
+from epivs_mj.laws import smc as c
+from epivs_mj.world.plant import KinematicPlant
 
 ALPHA = 600.0
 
@@ -387,8 +387,8 @@ def _zoom_loop(start: Pose, gains: c.Gains, e13_bias: float, rate: float = 10.0)
     """``closed_loop`` with the I2-I3 zoom of the paper's point cloud and a bias on e13 (the
     noise of the one I1-I3 estimate a rendered run lives with)."""
     from epivs_mj.geometry import Camera
-    from epivs_mj.measures import zoom_shift
-    from epivs_mj.sensing import paper_points
+    from epivs_mj.sensing.points import paper_points
+    from epivs_mj.vision.measures import zoom_shift
 
     cam, pts = Camera(focal_mm=6.0, pixel_um=10.0), paper_points()
     u3, v3 = cam.project(TARGET, pts)

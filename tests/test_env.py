@@ -14,9 +14,9 @@ import pytest
 from dm_env import test_utils
 
 from epivs_mj import env as envmod
-from epivs_mj.controller import EpipolarSMC, Measured
-from epivs_mj.loop import gains_of, run
-from epivs_mj.scenario import ScenarioError, load
+from epivs_mj.config.scenario import ScenarioError, gains_of, load
+from epivs_mj.laws.smc import EpipolarSMC, Measured
+from epivs_mj.run.loop import run
 
 ROOT = Path(__file__).resolve().parents[1]
 CASE1 = ROOT / "scenarios" / "paper" / "fig5_case1_direct.toml"
@@ -78,7 +78,7 @@ def test_every_paper_scenario_makes_a_conforming_env(path: Path) -> None:
 
 
 def test_rendered_sensing_gives_epipoles() -> None:
-    pytest.importorskip("epivs_mj.rendered")
+    pytest.importorskip("epivs_mj.sensing.rendered")
     lab = Path(__file__).resolve().parents[1] / "scenarios" / "rendered" / "lab_direct.toml"
     # 0.8 s: I1-I2 needs about 0.5 s of driving at 0.3 m/s before its corners show parallax
     # above the no-parallax floor (vision.no_parallax_px)

@@ -9,7 +9,8 @@ import time
 import pytest
 from conftest import ROOT, SCENARIOS
 
-from epivs_mj import loop, scenario
+from epivs_mj.config import scenario
+from epivs_mj.run import loop
 
 FIG8 = SCENARIOS / "paper" / "fig8_noise.toml"
 LAB = SCENARIOS / "lab" / "exact_mujoco.toml"
@@ -91,7 +92,7 @@ def test_a_signal_stops_the_run_cleanly(tmp_path, sig, code):
 
 def test_a_physics_warning_stops_the_run_and_keeps_the_log(tmp_path, monkeypatch):
     """A MuJoCo warning (here BADQVEL from a NaN velocity injected mid-run) ends the run named."""
-    from epivs_mj import plant_mujoco
+    from epivs_mj.world import plant_mujoco
 
     real_step = plant_mujoco.MujocoPlant.step
     calls = {"n": 0}

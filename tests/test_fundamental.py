@@ -7,9 +7,9 @@ import cv2
 import numpy as np
 import pytest
 
-from epivs_mj import fundamental
 from epivs_mj.geometry import Camera, Pose, epipole
-from epivs_mj.sensing import paper_points
+from epivs_mj.sensing.points import paper_points
+from epivs_mj.vision import fundamental
 
 CAM = Camera()
 A, B = Pose(0.8, -2.5, math.radians(10.0)), Pose(0.3, -1.0, math.radians(25.0))
@@ -66,7 +66,7 @@ def test_a_pair_without_parallax_is_reported_as_such():
     pair is invalid with the reason NO_PARALLAX, and PointsSensing flags no_parallax23 (the
     controller's step2_entry = "parallax"); from 1 m away it is valid and unflagged."""
     from epivs_mj.geometry import TARGET
-    from epivs_mj.sensing import PointsSensing
+    from epivs_mj.sensing.points import PointsSensing
 
     s = PointsSensing(CAM, paper_points())
     s.start(Pose(0.8, -2.5, math.radians(10.0)))

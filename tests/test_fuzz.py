@@ -24,8 +24,9 @@ import tomli_w
 from hypothesis import HealthCheck, event, given, settings
 from hypothesis import strategies as st
 
-from epivs_mj import cli, shipped
-from epivs_mj.scenario import MAX_DURATION_S, schema_rows
+from epivs_mj import cli
+from epivs_mj.config import shipped
+from epivs_mj.config.scenario import MAX_DURATION_S, schema_rows
 
 if sys.version_info >= (3, 11):
     import tomllib
@@ -73,7 +74,7 @@ def _near_bounds(key: str) -> st.SearchStrategy:
 def _meta(key: str) -> dict:
     import dataclasses
 
-    from epivs_mj.scenario import Scenario
+    from epivs_mj.config.scenario import Scenario
 
     cls = Scenario
     *tables, name = key.split(".")

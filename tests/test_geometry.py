@@ -6,8 +6,8 @@ import numpy as np
 import pytest
 
 from epivs_mj import geometry as g
-from epivs_mj.fundamental import pair_epipoles
-from epivs_mj.sensing import paper_points
+from epivs_mj.sensing.points import paper_points
+from epivs_mj.vision.fundamental import pair_epipoles
 
 ALPHA = 600.0
 POSES = [g.Pose(2.0, -7.0, math.radians(30)), g.Pose(-6.0, -16.0, math.radians(-10)),

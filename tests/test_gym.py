@@ -7,7 +7,7 @@ import pytest
 from gymnasium.utils.env_checker import check_env
 
 from epivs_mj import env as envmod
-from epivs_mj import shipped
+from epivs_mj.config import shipped
 
 EXACT = ["camera.noise_px=0.5", "duration_s=3.0"]  # lab/exact_mujoco with noise: seeds matter
 

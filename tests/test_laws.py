@@ -13,15 +13,18 @@ import pytest
 from conftest import SCENARIOS
 
 from epivs_mj import cli, laws
-from epivs_mj.controller import EpipolarSMC, Measured
+from epivs_mj.config.scenario import LAWS, gains_of, load
 from epivs_mj.geometry import TARGET, Camera, Pose, epipole
 from epivs_mj.laws import becerra2011, mariottini2007, pbvs
-from epivs_mj.loop import _Stats, gains_of, run
-from epivs_mj.measures import pnp_pose, scale_error
-from epivs_mj.patterns import pattern_corners
-from epivs_mj.plant import KinematicPlant
-from epivs_mj.scenario import LAWS, load
-from epivs_mj.sensing import ExactSensing, Reading, paper_points
+from epivs_mj.laws.smc import EpipolarSMC, Measured
+from epivs_mj.run.loop import run
+from epivs_mj.run.stats import Stats as _Stats
+from epivs_mj.sensing.exact import ExactSensing
+from epivs_mj.sensing.points import paper_points
+from epivs_mj.sensing.reading import Reading
+from epivs_mj.vision.measures import pnp_pose, scale_error
+from epivs_mj.world.patterns import pattern_corners
+from epivs_mj.world.plant import KinematicPlant
 
 ALPHA = 600.0
 FIG5 = sorted((SCENARIOS / "paper").glob("fig5_*.toml"))
@@ -210,7 +213,7 @@ def test_pnp_recovers_the_planar_pose(points, p):
 
 
 def test_points_sensing_measures_the_pose_only_when_asked():
-    from epivs_mj.sensing import PointsSensing
+    from epivs_mj.sensing.points import PointsSensing
 
     s = PointsSensing(Camera(), paper_points(), noise_px=0.0)
     start = Pose(2.0, -7.0, math.radians(30.0))

@@ -5,7 +5,8 @@ import math
 
 import pytest
 
-from epivs_mj import loop, scenario
+from epivs_mj.config import scenario
+from epivs_mj.run import loop
 
 #: A scenario as a new user writes it: sensing, plant, start, rate, latency, T_s, duration only.
 BARE = {"sensing": "exact", "plant": "mujoco", "duration_s": 40.0,

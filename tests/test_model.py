@@ -59,7 +59,7 @@ def test_robot_alone_compiles():
 def test_route_robot_settles_on_the_loop():
     """In the route room the robot placed on the loop settles, drives and stays warning-free."""
     from epivs_mj.geometry import Camera, Pose
-    from epivs_mj.world import World
+    from epivs_mj.world.physics import World
 
     world = World(Camera(), scene="route")
     world.set_pose(Pose(1.4, 0.0, 0.0))

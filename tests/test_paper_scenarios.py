@@ -6,7 +6,8 @@ import math
 import pytest
 from conftest import SCENARIOS
 
-from epivs_mj import loop, scenario
+from epivs_mj.config import scenario
+from epivs_mj.run import loop
 
 PAPER = sorted((SCENARIOS / "paper").glob("*.toml"))
 

@@ -1,14 +1,14 @@
-"""The planar-motion essential matrix (epivs_mj.planar) against the analytic epipoles (eqs. 3-5)."""
+"""The planar-motion essential matrix (epivs_mj.vision.planar) against the analytic epipoles (eqs. 3-5)."""
 
 import math
 
 import numpy as np
 import pytest
 
-from epivs_mj import patterns
-from epivs_mj.fundamental import pair_epipoles
 from epivs_mj.geometry import Camera, Pose, epipole
-from epivs_mj.planar import epipoles, essential, planar_epipoles
+from epivs_mj.vision.fundamental import pair_epipoles
+from epivs_mj.vision.planar import epipoles, essential, planar_epipoles
+from epivs_mj.world import patterns
 
 CAM = Camera()
 ALPHA = CAM.alpha

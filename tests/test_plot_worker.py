@@ -1,4 +1,4 @@
-"""The plot worker (epivs_mj.plot_worker): the same figures as make_plots, in two processes, and a
+"""The plot worker (epivs_mj.outputs.plot_worker): the same figures as make_plots, in two processes, and a
 run that keeps its records and its plots when the worker fails."""
 
 from __future__ import annotations
@@ -11,9 +11,11 @@ from pathlib import Path
 import pytest
 from conftest import SCENARIOS
 
-from epivs_mj import loop, plot_worker, scenario
 from epivs_mj.cli import main as cli_main
-from epivs_mj.plots import PLOT_NAMES
+from epivs_mj.config import scenario
+from epivs_mj.outputs import plot_worker
+from epivs_mj.outputs.plots import PLOT_NAMES
+from epivs_mj.run import loop
 
 
 @pytest.fixture(scope="module")
@@ -43,7 +45,7 @@ def test_draw_split_writes_what_make_plots_writes(run_dir: Path, tmp_path: Path,
 
 
 def test_blank_figures_are_used_and_match_the_names(run_dir: Path, tmp_path: Path) -> None:
-    from epivs_mj import plots
+    from epivs_mj.outputs import plots
 
     assert tuple(s.name for s in plots.FIGURES) == PLOT_NAMES
     blanks = plots.blank_figures()
@@ -87,10 +89,10 @@ def test_a_worker_error_is_reported_not_raised(tmp_path: Path, capsys: pytest.Ca
 
 
 def test_no_worker_where_matplotlib_is_imported_or_switched_off(monkeypatch: pytest.MonkeyPatch) -> None:
-    import epivs_mj.plots  # noqa: F401 - imported: drawing here costs no import
+    import epivs_mj.outputs.plots  # noqa: F401 - imported: drawing here costs no import
 
     assert plot_worker.start() is None
-    monkeypatch.delitem(__import__("sys").modules, "epivs_mj.plots")
+    monkeypatch.delitem(__import__("sys").modules, "epivs_mj.outputs.plots")
     monkeypatch.setenv("EPIVS_MJ_PLOT_WORKER", "0")
     assert plot_worker.start() is None
 

@@ -1,4 +1,4 @@
-"""Figures rebuilt from a run folder (epivs_mj.plots)."""
+"""Figures rebuilt from a run folder (epivs_mj.outputs.plots)."""
 
 from __future__ import annotations
 
@@ -9,8 +9,9 @@ from pathlib import Path
 import numpy as np
 import pytest
 
-from epivs_mj import loop, scenario
-from epivs_mj.plots import PLOT_NAMES, make_plots, read_log
+from epivs_mj.config import scenario
+from epivs_mj.outputs.plots import PLOT_NAMES, make_plots, read_log
+from epivs_mj.run import loop
 
 ROOT = Path(__file__).resolve().parents[1]
 PNG_SIGNATURE = b"\x89PNG\r\n\x1a\n"

@@ -5,9 +5,10 @@ import stat
 
 import pytest
 
-from epivs_mj import record, shipped
-from epivs_mj.loop import run
-from epivs_mj.scenario import load
+from epivs_mj.config import shipped
+from epivs_mj.config.scenario import load
+from epivs_mj.outputs import record
+from epivs_mj.run.loop import run
 
 RUN_FILES = ("metrics.json", "scenario.toml", "log.csv", "timing.csv")
 

@@ -13,8 +13,10 @@ import numpy as np
 import pytest
 from conftest import ROOT, SCENARIOS, interrupt_run
 
-from epivs_mj import loop, render_worker, scenario
+from epivs_mj.config import scenario
 from epivs_mj.geometry import Pose
+from epivs_mj.run import loop
+from epivs_mj.world import render_worker
 
 LAB = SCENARIOS / "rendered" / "lab_direct.toml"
 
@@ -46,7 +48,7 @@ def _gone(worker) -> bool:
     ("route", (Pose(1.4, 0.0, 0.0), Pose(1.4, 2.6, 0.8))),
 ])
 def test_worker_images_are_the_plants_own_renders(scene, poses):
-    from epivs_mj.plant_mujoco import MujocoPlant
+    from epivs_mj.world.plant_mujoco import MujocoPlant
 
     cam = scenario.load(LAB).camera.camera
     plant = MujocoPlant(cam, scene=scene)
@@ -100,7 +102,7 @@ def test_a_run_that_fails_at_the_start_leaves_nothing_behind(tmp_path, workers):
 
 
 def test_an_error_in_the_loop_leaves_nothing_behind(tmp_path, workers, monkeypatch):
-    from epivs_mj import rendered
+    from epivs_mj.sensing import rendered
 
     calls = []
 

@@ -5,7 +5,8 @@ import json
 import pytest
 from conftest import PAPER_LAB, SCENARIOS, interrupt_run
 
-from epivs_mj import loop, scenario
+from epivs_mj.config import scenario
+from epivs_mj.run import loop
 
 LAB = SCENARIOS / "rendered" / "lab_direct.toml"
 

@@ -8,8 +8,10 @@ import numpy as np
 import pytest
 from conftest import SCENARIOS
 
-from epivs_mj import loop, patterns, scenario
+from epivs_mj.config import scenario
 from epivs_mj.geometry import TARGET, Pose, alpha_x, epipole
+from epivs_mj.run import loop
+from epivs_mj.world import patterns
 
 LAB = SCENARIOS / "rendered" / "lab_direct.toml"
 

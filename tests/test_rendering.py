@@ -8,8 +8,8 @@ import time
 import numpy as np
 import pytest
 
-from epivs_mj import patterns
 from epivs_mj.geometry import Camera, Pose, world_to_camera
+from epivs_mj.world import patterns
 
 cv2 = pytest.importorskip("cv2")
 
@@ -49,8 +49,8 @@ def _refine(gray: np.ndarray, pts: np.ndarray) -> np.ndarray:
 
 @pytest.mark.parametrize("cam", CAMERAS, ids=["nominal", "principal", "f8mm"])
 def test_rendered_corners_match_pinhole(render_backend: str, cam: Camera):
-    from epivs_mj.plant_mujoco import MujocoPlant
-    from epivs_mj.rendering import to_gray
+    from epivs_mj.world.plant_mujoco import MujocoPlant
+    from epivs_mj.world.rendering import to_gray
 
     plant = MujocoPlant(cam)
     centre = np.array([(cam.width - 1) / 2.0, (cam.height - 1) / 2.0])
@@ -88,7 +88,7 @@ def _classify(samples: np.ndarray) -> np.ndarray:
 
 def test_square_colours_recoverable(render_backend: str):
     """The coding survives rendering: square centres classify to the colours of patterns.py."""
-    from epivs_mj.plant_mujoco import MujocoPlant
+    from epivs_mj.world.plant_mujoco import MujocoPlant
 
     cam = Camera()
     plant = MujocoPlant(cam)
@@ -114,8 +114,8 @@ def test_square_colours_recoverable(render_backend: str):
 
 
 def test_render_cost_and_gray(render_backend: str):
-    from epivs_mj.plant_mujoco import MujocoPlant
-    from epivs_mj.rendering import to_gray
+    from epivs_mj.world.plant_mujoco import MujocoPlant
+    from epivs_mj.world.rendering import to_gray
 
     plant = MujocoPlant(Camera())
     plant.reset(Pose(0.5, -2.0, 0.2))
@@ -136,7 +136,7 @@ def test_render_cost_and_gray(render_backend: str):
 
 
 def test_backend_error_is_named():
-    from epivs_mj.rendering import RenderBackendError
+    from epivs_mj.world.rendering import RenderBackendError
 
     assert issubclass(RenderBackendError, RuntimeError)
 
@@ -148,9 +148,9 @@ def test_backend_error_is_named():
 def route_shot():
     """``shot(pose)``: identified corners of a rendered 640x480 onboard frame of the route room,
     (ids (N,), detected centre-relative px (N, 2), projected truth (N, 2))."""
-    from epivs_mj.rendering import Renderer
-    from epivs_mj.vision import VisionParams, centred, detect_identified
-    from epivs_mj.world import World
+    from epivs_mj.vision.tracker import VisionParams, centred, detect_identified
+    from epivs_mj.world.physics import World
+    from epivs_mj.world.rendering import Renderer
 
     cam = Camera()
     world = World(cam, scene="route")
@@ -201,8 +201,8 @@ def test_route_rendered_grazing_views(render_backend: str, route_shot):
 def test_route_pair_epipoles(render_backend: str, route_shot, a: Pose, b: Pose, tol: float):
     """Two frames 1 m apart along the loop: the 8-point epipoles of the identified matches are
     within ``tol`` px of the analytic ones (eqs. 3-5)."""
-    from epivs_mj.fundamental import pair_epipoles
     from epivs_mj.geometry import epipole
+    from epivs_mj.vision.fundamental import pair_epipoles
 
     ia, pa, _ = route_shot(a)
     ib, pb, _ = route_shot(b)

@@ -10,8 +10,8 @@ from pathlib import Path
 import numpy as np
 import pytest
 
-from epivs_mj import reproduce
-from epivs_mj.scenario import ScenarioError
+from epivs_mj.config.scenario import ScenarioError
+from epivs_mj.studies import reproduce
 
 PNG = b"\x89PNG\r\n\x1a\n"
 FAST = ["fig5_case2_singular", "fig7_focal_4mm"]  # one exact and one points run, < 1 s each

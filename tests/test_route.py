@@ -1,4 +1,4 @@
-"""Routes of key images (epivs_mj.route): teach, keys.json, the repeat key by key, lost_key, errors."""
+"""Routes of key images (epivs_mj.route.teach): teach, keys.json, the repeat key by key, lost_key, errors."""
 
 import json
 import math
@@ -7,11 +7,16 @@ import numpy as np
 import pytest
 from conftest import ROOT
 
-from epivs_mj import cli, loop, patterns, scenario
+from epivs_mj import cli
+from epivs_mj.config import scenario
+from epivs_mj.config.keys import load
 from epivs_mj.geometry import Pose
-from epivs_mj.measures import zoom_shift
-from epivs_mj.plant import KinematicPlant
-from epivs_mj.route import Pursuit, distance_to_path, load, teach
+from epivs_mj.route.paths import distance_to_path
+from epivs_mj.route.teach import Pursuit, teach
+from epivs_mj.run import loop
+from epivs_mj.vision.measures import zoom_shift
+from epivs_mj.world import patterns
+from epivs_mj.world.plant import KinematicPlant
 
 LOOP = [list(p) for p in patterns.route_loop()]
 CORRIDOR = [list(p) for p in patterns.route_corridor()]

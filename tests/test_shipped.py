@@ -10,8 +10,9 @@ from pathlib import Path
 import pytest
 from conftest import ROOT
 
-from epivs_mj import __version__, shipped
-from epivs_mj.scenario import ScenarioError, check_runnable, load
+from epivs_mj import __version__
+from epivs_mj.config import shipped
+from epivs_mj.config.scenario import ScenarioError, check_runnable, load
 
 if sys.version_info >= (3, 11):
     import tomllib
@@ -137,7 +138,8 @@ def test_wheel_installs_and_runs_from_an_empty_folder(tmp_path):
         return subprocess.run([str(py), "-m", "epivs_mj", *args], cwd=empty, env=env, capture_output=True,
                               text=True, timeout=600)
 
-    where = subprocess.run([str(py), "-c", "import epivs_mj.world as w; print(w.__file__, w.models_dir())"],
+    where = subprocess.run([str(py), "-c",
+                            "import epivs_mj.world.physics as w; print(w.__file__, w.models_dir())"],
                            cwd=empty, env=env, capture_output=True, text=True, check=True).stdout.split()
     assert where[0].startswith(str(target)) and where[1] == str(target / "epivs_mj" / "models")
     r = epivs("scenarios")

@@ -9,7 +9,8 @@ from pathlib import Path
 import pytest
 from conftest import SCENARIOS
 
-from epivs_mj import cli, sweep
+from epivs_mj import cli
+from epivs_mj.studies import sweep
 
 BASE = SCENARIOS / "paper" / "fig5_case1_direct.toml"
 

@@ -11,12 +11,11 @@ import numpy as np
 import pytest
 from conftest import SCENARIOS
 
-from epivs_mj import cli, loop
-from epivs_mj.controller import EpipolarSMC
+from epivs_mj import cli
+from epivs_mj.config.scenario import load
 from epivs_mj.geometry import Camera, Pose
-from epivs_mj.scenario import load
-from epivs_mj.sensing import Reading
-from epivs_mj.video import (
+from epivs_mj.laws.smc import EpipolarSMC
+from epivs_mj.outputs.video import (
     FRAME_SIZE,
     INSET_H,
     INSET_TITLE_H,
@@ -38,6 +37,8 @@ from epivs_mj.video import (
     top_px,
     wrap,
 )
+from epivs_mj.run import loop
+from epivs_mj.sensing.reading import Reading
 
 DIRECT = str(SCENARIOS / "paper" / "fig5_case1_direct.toml")  # kinematic plant, exact, 50 Hz
 RENDERED = str(SCENARIOS / "rendered" / "lab_direct.toml")  # mujoco plant, rendered, 10 Hz
@@ -253,7 +254,7 @@ def _robot_pixels(world, renderer, camera: str) -> np.ndarray:
 def test_the_tracking_camera_follows_the_robot_large_where_the_overview_shows_it_small(render_backend):
     import mujoco
 
-    from epivs_mj.world import World
+    from epivs_mj.world.physics import World
 
     world = World()
     assert world.model.cam_mode[world.model.camera("tracking").id] == mujoco.mjtCamLight.mjCAMLIGHT_TRACKCOM

@@ -9,12 +9,13 @@ from pathlib import Path
 import numpy as np
 import pytest
 
-from epivs_mj import patterns, scenario
-from epivs_mj.fundamental import pair_epipoles
+from epivs_mj.config import scenario
 from epivs_mj.geometry import TARGET, Camera, Pose, epipole
+from epivs_mj.vision.fundamental import pair_epipoles
+from epivs_mj.world import patterns
 
 cv2 = pytest.importorskip("cv2")
-from epivs_mj import vision  # noqa: E402
+from epivs_mj.vision import tracker as vision  # noqa: E402
 
 ROOT = Path(__file__).resolve().parents[1]
 CAM = Camera()
@@ -22,7 +23,7 @@ CAM = Camera()
 
 @pytest.fixture(scope="module")
 def plant(render_backend):
-    from epivs_mj.plant_mujoco import MujocoPlant
+    from epivs_mj.world.plant_mujoco import MujocoPlant
 
     p = MujocoPlant(CAM)
     yield p
@@ -150,8 +151,8 @@ def _rendered_scn(**kw) -> scenario.Scenario:
 
 
 def test_start_without_patterns_raises_too_few_features(plant):
-    from epivs_mj.rendered import RenderedSensing
-    from epivs_mj.sensing import SensingFailure
+    from epivs_mj.sensing.reading import SensingFailure
+    from epivs_mj.sensing.rendered import RenderedSensing
 
     s = RenderedSensing(_rendered_scn(), plant, np.random.default_rng(0))
     with pytest.raises(SensingFailure) as exc:
@@ -160,8 +161,8 @@ def test_start_without_patterns_raises_too_few_features(plant):
 
 
 def test_start_leaves_plant_as_fresh_reset(plant):
-    from epivs_mj.rendered import RenderedSensing
-    from epivs_mj.sensing import SensingFailure
+    from epivs_mj.sensing.reading import SensingFailure
+    from epivs_mj.sensing.rendered import RenderedSensing
 
     c1 = Pose(0.8, -2.5, math.radians(10.0))
     s = RenderedSensing(_rendered_scn(), plant, np.random.default_rng(0))
@@ -185,7 +186,7 @@ def test_same_images_same_numbers(plant):
 
 
 def test_rendered_closed_loop_converges(tmp_path):
-    from epivs_mj.loop import run
+    from epivs_mj.run.loop import run
 
     t0 = time.perf_counter()
     m = run(scenario.load(ROOT / "scenarios/rendered/lab_direct.toml"), tmp_path)
@@ -287,7 +288,7 @@ def test_the_forward_lk_criteria_are_the_scenarios_and_the_backward_pass_keeps_i
     forward-backward check keeps 30 iterations at 0.01 px."""
     import cv2
 
-    from epivs_mj.rendered import params_of
+    from epivs_mj.sensing.rendered import params_of
 
     prm = params_of(scenario.load(Path(__file__).parent.parent / "scenarios" / "rendered" /
                                   "lab_direct.toml", ["vision.lk_iterations=7", "vision.lk_eps_px=0.2",
@@ -346,8 +347,8 @@ def test_two_views_2_cm_apart_have_no_parallax_at_the_auto_floor(plant):
     """vision.no_parallax_px = auto: max(0.5, 2.5 camera.noise_px). Two noise-free rendered views
     2 cm apart and turned 10 deg leave about 0.47 px of homography residual: a pair without
     parallax at the auto floor, a pair with epipoles at the old 0.25 px."""
-    from epivs_mj.fundamental import NO_PARALLAX
-    from epivs_mj.rendered import no_parallax_px
+    from epivs_mj.sensing.rendered import no_parallax_px
+    from epivs_mj.vision.fundamental import NO_PARALLAX
 
     assert no_parallax_px(_rendered_scn()) == 0.5
     assert no_parallax_px(_rendered_scn(camera={"noise_px": 0.5})) == 1.25

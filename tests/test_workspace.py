@@ -6,7 +6,8 @@ import numpy as np
 import pytest
 from conftest import PAPER_LAB, SCENARIOS
 
-from epivs_mj import loop, scenario
+from epivs_mj.config import scenario
+from epivs_mj.run import loop
 
 LAB = SCENARIOS / "lab" / "exact_mujoco.toml"
 
@@ -63,8 +64,8 @@ def _fewest_shared_corners(tmp_path, x, z, off):
     image shares with the target image along the law's path (patterns.shared_corners)."""
     import csv
 
-    from epivs_mj import patterns
     from epivs_mj.geometry import Camera, Pose
+    from epivs_mj.world import patterns
 
     phi = math.degrees(math.atan2(x, -z)) + off
     m = loop.run(scenario.load(LAB, [f"start.x={x}", f"start.z={z}", f"start.phi_deg={phi}"]), tmp_path)
@@ -78,7 +79,7 @@ def _fewest_shared_corners(tmp_path, x, z, off):
 def test_rendered_workspace_keeps_the_target_in_view(tmp_path, x, z, off):
     """At the edges of patterns.rendered_workspace the law's path keeps >= 80 corners of the
     target image in view (the rendered loop needs vision.min_corners = 30)."""
-    from epivs_mj import patterns
+    from epivs_mj.world import patterns
 
     assert patterns.rendered_workspace(x, z, off)
     assert _fewest_shared_corners(tmp_path, x, z, off) >= 80
@@ -88,7 +89,7 @@ def test_near_corner_start_turns_the_target_out_of_view(tmp_path):
     """From a near corner of the lab workspace the first turn (sigma of eq. 18) heads the camera
     ~66 deg off the target's axis: the view shares almost nothing with the target image there, so
     this start is outside the rendered workspace (and a rendered run stops, test_vision.py)."""
-    from epivs_mj import patterns
+    from epivs_mj.world import patterns
 
     assert not patterns.rendered_workspace(1.5, -1.2, -20.0)
     assert _fewest_shared_corners(tmp_path, 1.5, -1.2, -20.0) < 30

@@ -7,11 +7,11 @@ import math
 import numpy as np
 import pytest
 
-from epivs_mj import patterns
 from epivs_mj.geometry import Camera, Pose
-from epivs_mj.plant import AXLE_TRACK, WHEEL_RADIUS, KinematicPlant
-from epivs_mj.plant_mujoco import MujocoPlant
-from epivs_mj.world import CAMERA_HEIGHT, World, mujoco_to_paper, paper_to_mujoco, scene_path
+from epivs_mj.world import patterns
+from epivs_mj.world.physics import CAMERA_HEIGHT, World, mujoco_to_paper, paper_to_mujoco, scene_path
+from epivs_mj.world.plant import AXLE_TRACK, WHEEL_RADIUS, KinematicPlant
+from epivs_mj.world.plant_mujoco import MujocoPlant
 
 
 @pytest.fixture(scope="module")
@@ -306,13 +306,16 @@ def test_path_poses():
 
 def test_scenario_scene_reaches_every_part():
     """A scenario's ``scene`` picks the plant's world, the vision's codes and the points cloud."""
-    from epivs_mj import loop, rendered, scenario
+    from epivs_mj.config import scenario
+    from epivs_mj.sensing import rendered
+    from epivs_mj.sensing.factory import point_cloud
+    from epivs_mj.world.plants import make_plant
 
     for scene, lay in (("lab", patterns.LAB), ("route", patterns.ROUTE)):
         scn = scenario.from_dict({"scene": scene, "plant": "mujoco", "sensing": "points"})
         assert rendered.params_of(scn).layout == scene
-        np.testing.assert_array_equal(loop.point_cloud(scn), patterns.pattern_corners(lay))
-        plant = loop.make_plant(scn)
+        np.testing.assert_array_equal(point_cloud(scn), patterns.pattern_corners(lay))
+        plant = make_plant(scn)
         assert plant.scene == scene
         names = {plant.world.model.geom(i).name for i in range(plant.world.model.ngeom)}
         assert {f"pattern_{b.name}" for b in lay.boards} <= names

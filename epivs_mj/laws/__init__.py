@@ -28,13 +28,13 @@ from __future__ import annotations
 import importlib
 from typing import TYPE_CHECKING, Protocol
 
-from ..controller import Command
-from ..measures import Needs
-from ..scenario import LAWS
+from epivs_mj.config.scenario import LAWS
+from epivs_mj.laws.command import Command
+from epivs_mj.vision.measures import Needs
 
 if TYPE_CHECKING:
-    from ..scenario import Scenario
-    from ..sensing import Reading
+    from epivs_mj.config.scenario import Scenario
+    from epivs_mj.sensing.reading import Reading
 
 __all__ = ["LAWS", "Command", "Law", "Needs", "make_law", "needs_of"]
 

@@ -23,11 +23,13 @@ from __future__ import annotations
 
 import math
 
-from ..controller import Command, EpipolarSMC, Gains
-from ..measures import EPIPOLES_ONLY, Needs
-from ..scenario import Scenario
-from ..sensing import Reading
-from .becerra2011 import measured
+from epivs_mj.config.gains import Gains
+from epivs_mj.config.scenario import Scenario
+from epivs_mj.laws.becerra2011 import measured
+from epivs_mj.laws.command import Command
+from epivs_mj.laws.smc import EpipolarSMC
+from epivs_mj.sensing.reading import Reading
+from epivs_mj.vision.measures import EPIPOLES_ONLY, Needs
 
 
 class Becerra2008:
@@ -60,7 +62,7 @@ def needs(scn: Scenario) -> Needs:
 
 
 def make(scn: Scenario) -> Becerra2008:
-    from ..loop import gains_of
+    from epivs_mj.config.scenario import gains_of
 
     b = scn.controller.becerra2008
     return Becerra2008(gains_of(scn), b.stop_px, b.settle_s)

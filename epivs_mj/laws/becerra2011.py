@@ -8,10 +8,11 @@ zoom of I2 against I3 too (``Reading.zoom23``).
 
 from __future__ import annotations
 
-from ..controller import Command, EpipolarSMC, Measured
-from ..measures import EPIPOLES_ONLY, Needs
-from ..scenario import Scenario
-from ..sensing import Reading
+from epivs_mj.config.scenario import Scenario
+from epivs_mj.laws.command import Command
+from epivs_mj.laws.smc import EpipolarSMC, Measured
+from epivs_mj.sensing.reading import Reading
+from epivs_mj.vision.measures import EPIPOLES_ONLY, Needs
 
 #: What ``depth_cue = "zoom"`` asks of the sensing: the zoom of I2 against I3 (``Reading.zoom23``).
 ZOOM = Needs(scale=True)
@@ -49,6 +50,6 @@ def needs(scn: Scenario) -> Needs:
 
 
 def make(scn: Scenario) -> Becerra2011:
-    from ..loop import gains_of  # the scenario-to-Gains mapping lives with the loop
+    from epivs_mj.config.scenario import gains_of  # the scenario-to-Gains mapping lives with the loop
 
     return Becerra2011(EpipolarSMC(gains_of(scn)))

@@ -31,11 +31,11 @@ from __future__ import annotations
 
 import math
 
-from ..controller import Command, saturate
-from ..geometry import alpha_x
-from ..measures import Needs
-from ..scenario import Mariottini2007Spec, Scenario
-from ..sensing import Reading
+from epivs_mj.config.scenario import Mariottini2007Spec, Scenario
+from epivs_mj.geometry import alpha_x
+from epivs_mj.laws.command import Command, saturate
+from epivs_mj.sensing.reading import Reading
+from epivs_mj.vision.measures import Needs
 
 
 def inverse_jacobian_command(e23: float, e32: float, ue23: float, ue32: float, alpha: float,

@@ -28,11 +28,11 @@ from __future__ import annotations
 import math
 from typing import NamedTuple
 
-from ..controller import Command, saturate
-from ..geometry import Pose, alpha_x, wrap_angle
-from ..measures import Needs
-from ..scenario import Scenario
-from ..sensing import Reading
+from epivs_mj.config.scenario import Scenario
+from epivs_mj.geometry import Pose, alpha_x, wrap_angle
+from epivs_mj.laws.command import Command, saturate
+from epivs_mj.sensing.reading import Reading
+from epivs_mj.vision.measures import Needs
 
 
 class Polar(NamedTuple):

@@ -24,7 +24,7 @@ import numpy as np
 HERE = Path(__file__).resolve().parent
 sys.path.insert(0, str(HERE.parents[2]))
 
-from epivs_mj import patterns  # noqa: E402
+from epivs_mj.world import patterns  # noqa: E402
 
 #: Texels per square side.
 TEXELS = 16

@@ -1,0 +1,129 @@
+"""Running figures of a run for metrics.json (``Stats``)."""
+
+from __future__ import annotations
+
+import math
+
+import numpy as np
+
+from epivs_mj.config.keys import Route
+from epivs_mj.config.scenario import Scenario
+from epivs_mj.geometry import Pose, wrap_angle
+from epivs_mj.route.paths import distance_to_path, path_length
+from epivs_mj.sensing.reading import Reading
+
+
+class Stats:
+    """Running figures for metrics.json."""
+
+    def __init__(self) -> None:
+        self.pose = Pose(math.nan, math.nan, math.nan)
+        self.sim_time = 0.0
+        self.steps = 0
+        self.max_v = self.max_w = self.max_v_raw = self.max_w_raw = 0.0
+        self.saturated = 0
+        self.tv_w = 0.0
+        self._w_prev: float | None = None
+        self.e13 = self.e31 = math.nan
+        self.t_step2: float | None = None
+        self.t_e22ar: float | None = None
+        self.path = self.reverse = 0.0
+        self._last_pose: Pose | None = None
+        self.min_matches: int | None = None
+        self.target = Pose(0.0, 0.0, 0.0)  # the current target: C3, or the route's current key
+        self.route: Route | None = None
+        self.key = 0
+        self.reached_at: list[tuple[int, float]] = []  # (key, t) as each key is reached
+        self.driven: list[tuple[float, float]] = []
+
+    def reached(self, key: int, t: float) -> None:
+        """Key ``key`` of the route reached at time ``t``."""
+        self.reached_at.append((key, t))
+
+    def travel(self, pose: Pose) -> None:
+        """Add the chord from the last pose to ``pose`` (sampled once per control period) to the path
+        length, and to the reverse distance when it points backwards: its component along the
+        heading halfway between the two poses (for a unicycle arc, the chord's own direction) is
+        negative."""
+        last, self._last_pose = self._last_pose, pose
+        if self.route is not None:
+            self.driven.append((pose.x, pose.z))
+        if last is None:
+            return
+        dx, dz = pose.x - last.x, pose.z - last.z
+        step = math.hypot(dx, dz)
+        self.path += step
+        mid = last.phi + 0.5 * wrap_angle(pose.phi - last.phi)
+        if -math.sin(mid) * dx + math.cos(mid) * dz < 0.0:
+            self.reverse += step
+
+    def matched(self, reading: Reading) -> None:
+        """Keep the fewest I2-I3 correspondences of any period that had an image."""
+        if reading.problem == "frame dropped":
+            return
+        n = int(reading.n23)
+        self.min_matches = n if self.min_matches is None else min(self.min_matches, n)
+
+    def add(self, cmd) -> None:
+        self.steps += 1
+        self.max_v = max(self.max_v, abs(cmd.v))
+        self.max_w = max(self.max_w, abs(cmd.w))
+        self.max_v_raw = max(self.max_v_raw, abs(cmd.v_raw))
+        self.max_w_raw = max(self.max_w_raw, abs(cmd.w_raw))
+        self.saturated += cmd.v != cmd.v_raw or cmd.w != cmd.w_raw
+        if self._w_prev is not None:
+            self.tv_w += abs(cmd.w - self._w_prev)
+        self._w_prev = cmd.w
+
+    def metrics(self, scn: Scenario, reason: str, message: str, wall: float) -> dict:
+        p = self.pose
+        goal = self.route.keys[-1].pose if self.route is not None else self.target
+        pos = math.hypot(p.x - goal.x, p.z - goal.z)
+        head = abs(math.degrees(wrap_angle(p.phi - goal.phi)))
+        d0 = math.hypot(scn.start.x, scn.start.z) if self.route is None else path_length(
+            self.route.path)
+        out = {
+            "name": scn.name,
+            "law": scn.controller.law,
+            "converged": reason == "converged",
+            "stop_reason": reason,
+            "message": message,
+            "goal_reached": bool(pos <= scn.goal.position_m and head <= scn.goal.heading_deg),
+            "final_error": {"position_m": pos, "heading_deg": head},
+            "final_pose": {"x_m": p.x, "z_m": p.z, "phi_deg": math.degrees(p.phi)},
+            "sim_time_s": self.sim_time,
+            "wall_time_s": wall,
+            "steps": self.steps,
+            "max_abs_v": self.max_v,
+            "max_abs_w": self.max_w,
+            "max_abs_v_unsaturated": self.max_v_raw,
+            "max_abs_w_unsaturated": self.max_w_raw,
+            "saturated_periods": self.saturated,
+            "w_total_variation": self.tv_w,
+            "e13": self.e13,
+            "e31": self.e31,
+            "t_step2_s": self.t_step2,
+            "t_e22ar_s": self.t_e22ar,
+            "path_length_m": self.path,
+            "path_ratio": self.path / d0 if d0 > 0.0 else None,
+            "reverse_m": self.reverse,
+            # exact sensing matches no points: no count to report
+            "min_target_matches": None if scn.sensing == "exact" else self.min_matches,
+            "seed": scn.seed,
+            "sensing": scn.sensing,
+            "plant": scn.plant,
+        }
+        if self.route is not None:
+            r = self.route
+            dev = distance_to_path(np.array(self.driven), r.path[:, :2]) if self.driven and len(
+                r.path) else np.array([math.nan])
+            out["route"] = {
+                "keys_total": len(r.keys),
+                "keys_reached": len(self.reached_at),
+                "max_deviation_m": float(np.max(dev)),
+                "length_m": path_length(r.path),
+                "key": self.key,
+                "reached_s": [t for _, t in self.reached_at],
+                "start": {"x_m": r.start.x, "z_m": r.start.z, "phi_deg": math.degrees(r.start.phi)},
+            }
+        return out

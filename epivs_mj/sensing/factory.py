@@ -1,0 +1,66 @@
+"""The sensing a scenario names: exact, points (the paper's cloud or the scene's corners) or
+rendered (with its render worker)."""
+
+from __future__ import annotations
+
+from typing import TYPE_CHECKING
+
+import numpy as np
+
+from epivs_mj.config.scenario import Scenario, estimator_of
+from epivs_mj.sensing.exact import ExactSensing
+from epivs_mj.sensing.points import PointsSensing, paper_points
+from epivs_mj.sensing.reading import Sensing
+from epivs_mj.vision.measures import EPIPOLES_ONLY, Needs
+from epivs_mj.world.plant import Plant
+
+if TYPE_CHECKING:
+    from epivs_mj.world.render_worker import RenderWorker
+
+
+def point_cloud(scn: Scenario) -> np.ndarray:
+    """The 3D points of ``sensing = "points"``: the paper's cloud or the MuJoCo scene's corners."""
+    cloud = scn.points.cloud
+    if cloud == "auto":
+        cloud = "patterns" if scn.plant == "mujoco" or scn.route.active else "paper"
+    if cloud == "paper":
+        return paper_points()
+    from epivs_mj.world.patterns import layout, pattern_corners
+
+    return pattern_corners(layout(scn.scene))
+
+
+def make_sensing(scn: Scenario, plant: Plant, rng: np.random.Generator,
+                 worker: RenderWorker | None | str = "auto", needs: Needs = EPIPOLES_ONLY) -> Sensing:
+    """The sensing the scenario names; a rendered one with ``worker`` (``"auto"``: started here,
+    ``render_worker.for_scenario``), which it owns from now on. ``needs``: the most the run's law
+    may ask of it (``laws.needs_of``): exact sensing keeps the scene's points for a zoom."""
+    cam = scn.camera.camera
+    if scn.sensing == "exact":
+        want = scn.controller.stop_image_px > 0.0 or needs.scale or scn.route.active
+        points = point_cloud(scn) if want else None
+        return ExactSensing(cam, scn.camera.noise_px, rng, points)
+    if scn.sensing == "points":
+        est = estimator_of(scn) if scn.vision.estimator in ("auto", "planar") else "8point"
+        return PointsSensing(cam, point_cloud(scn), scn.camera.noise_px, rng, method=est,
+                             alpha_e=scn.controller.alpha_e)
+    if worker == "auto":
+        worker = render_worker_of(scn)  # first: it starts while the vision imports
+    try:
+        from epivs_mj.sensing.rendered import RenderedSensing
+
+        return RenderedSensing(scn, plant, rng, worker)
+    except BaseException:
+        if worker is not None:
+            worker.close()
+        raise
+
+
+def render_worker_of(scn: Scenario) -> RenderWorker | None | str:
+    """A rendered scenario's render worker (``render_worker.for_scenario``, started now), else
+    ``"auto"`` (``make_sensing`` decides)."""
+    if scn.sensing != "rendered":
+        return "auto"
+    from epivs_mj.world.render_worker import for_scenario
+
+    return for_scenario(scn, scn.sim.timestep_s)

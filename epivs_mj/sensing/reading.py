@@ -1,0 +1,113 @@
+"""What a sensing hands the law each period (``Reading``), the sensing interface, and its failures.
+
+Every sensing (``exact``, ``points``, ``rendered``) takes the start and target images once
+(``start``), then measures the current image against them each period (``measure``). All epipoles
+are x-coordinates in pixels relative to the image centre (the controller's belief of the principal
+point).
+"""
+
+from __future__ import annotations
+
+import math
+from typing import NamedTuple, Protocol
+
+import numpy as np
+
+from epivs_mj.geometry import Pose
+from epivs_mj.vision.measures import Needs, zoom_shift
+
+NAN = math.nan
+
+
+def rms_distance(pa: np.ndarray, pb: np.ndarray) -> float:
+    """RMS of the distances between corresponding image points (N, 2) (px)."""
+    return float(np.sqrt(np.mean(np.sum((np.asarray(pa) - np.asarray(pb)) ** 2, axis=1))))
+
+
+class Reading(NamedTuple):
+    """What one control period measured (pixels; NaN where not measured) and what it cost (ms)."""
+
+    e23: float = NAN
+    e32: float = NAN
+    e12: float = NAN
+    e21: float = NAN
+    e22ar: float = NAN
+    e2ar2: float = NAN
+    n12: int = 0
+    n23: int = 0
+    n22ar: int = 0
+    inliers12: int = 0
+    inliers23: int = 0
+    inliers22ar: int = 0
+    #: RMS distance (px) between the current image's points and the same points in the target image
+    #: I3: near 0 only at the target (the arrival check of ``controller.stop_image_px``).
+    match23_px: float = NAN
+    #: The I2-I3 pair has no parallax (a homography explains it, ``fundamental.NO_PARALLAX``):
+    #: the current view is near C3 (``controller.step2_entry = "parallax"``).
+    no_parallax23: bool = False
+    render_ms: float = 0.0
+    track_ms: float = 0.0
+    estimate_ms: float = 0.0
+    problem: str = ""
+    #: The camera pose the sensing measured (m, m, rad; NaN unless the law asks for it,
+    #: ``measures.Needs.pose``): the true pose under exact sensing, PnP on the known 3D points
+    #: otherwise (``measures.pnp_pose``).
+    pose_x: float = NAN
+    pose_z: float = NAN
+    pose_phi: float = NAN
+    #: Scale of I2 against I3 about the image centre (``measures.scale_error``; NaN unless the law
+    #: asks for it, ``measures.Needs.scale``).
+    scale23: float = NAN
+    #: Zoom of I2 against I3 and its horizontal shift (px) once the zoom is removed
+    #: (``measures.zoom_shift``; with ``scale23``).
+    zoom23: float = NAN
+    shift23: float = NAN
+
+    def with_pose(self, pose: Pose | None) -> Reading:
+        """This reading with the measured pose (NaN where ``pose`` is None)."""
+        if pose is None:
+            return self
+        return self._replace(pose_x=pose.x, pose_z=pose.z, pose_phi=pose.phi)
+
+
+class SensingFailure(RuntimeError):
+    """A sensing problem that ends the run; ``reason`` is the run's ``stop_reason``."""
+
+    def __init__(self, reason: str, message: str):
+        super().__init__(message)
+        self.reason = reason
+
+
+class Sensing(Protocol):
+    """Measures epipoles among I1 (start), I2 (current), I3 (target) and I2ar (aligned).
+
+    ``needs`` (``measures.Needs``, set by the loop from the law) asks for the measured pose and the
+    I2-I3 scale error as well; by default neither is computed.
+    """
+
+    needs: Needs
+
+    def start(self, c1: Pose) -> tuple[float, float]:
+        """Take I3 at the target and I1 at ``c1``; return the constant epipoles (e13, e31)."""
+
+    def measure(self, c2: Pose) -> Reading:
+        """Take I2 at the current pose ``c2`` (true pose; ideal kinds only) and measure."""
+
+    def store_aligned(self) -> None:
+        """Keep the last current image as I2ar (end of step 1, eq. 22)."""
+
+    def retarget(self, key) -> tuple[float, float, Reading]:
+        """Route runs (``epivs_mj.route.teach``): the next segment. The last current image becomes I1
+        and ``key`` (a ``route.Key``) the target I3; returns the new (e13, e31) and the last
+        image's reading against the new target. ``SensingFailure("lost_key")`` when the key cannot
+        be matched."""
+
+    def target_match_px(self) -> float:
+        """RMS distance (px) between the current image's points and the same points in the target
+        image I3, NaN where it cannot be known (the arrival check of ``controller.stop_image_px``)."""
+
+
+def zoom_fields(p2: np.ndarray, p3: np.ndarray) -> dict[str, float]:
+    """``Reading`` fields zoom23, shift23 of matched I2, I3 points (``measures.zoom_shift``)."""
+    zoom, shift = zoom_shift(p2, p3)
+    return {"zoom23": zoom, "shift23": shift}

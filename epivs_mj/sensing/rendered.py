@@ -1,0 +1,302 @@
+"""Rendered sensing: MuJoCo onboard images through the vision pipeline to measured epipoles.
+
+``RenderedSensing`` implements ``sensing.Sensing`` for ``sensing = "rendered"`` on the mujoco
+plant. Only images are used: the true pose handed to ``measure`` is ignored.
+
+* start: render I3 at the target (the robot is moved there, then reset at C1, so the plant is
+  exactly as after a fresh reset at C1), render I1; detect and identify the corners of both; e13,
+  e31 from the I1-I3 pair, matched by corner identity (``vision.identify``).
+* measure: render I2, track the corners from the previous frame (``vision.Tracker``: Lucas-Kanade,
+  forward-backward check, re-detection and re-identification of lost corners); pairs by identity
+  I2-I3 (e23, e32), I1-I2 (e12, e21) and, after ``store_aligned``, I2-I2ar (e22ar, e2ar2).
+* frames one ahead: with a latency of a control period or more (and a process allowed to start
+  one, ``render_worker.available``) every image comes from a ``render_worker.RenderWorker``; the
+  loop hands ``ahead`` the next frame's state before each ``measure``, which then reads the frame
+  rendered meanwhile (``render_ms`` is the wait for it). The images, and so the numbers, are the
+  same as rendered in-process.
+* ``camera.noise_px`` adds Gaussian noise to the corner positions fed to F (each image's points are
+  drawn once: I1, I3 and I2ar when stored, I2 every period), not to the tracker's state.
+
+Guards: a pair with fewer than ``vision.min_corners`` correspondences, a degenerate or invalid F,
+or an epipole that jumps more than ``vision.max_jump_px`` from the pair's previous estimate (valid
+F, accepted or not, so that one outlier costs at most two periods) gives NaN epipoles for that pair
+and a short ``Reading.problem``; the controller holds its command on NaN. Fewer than
+``min_corners`` tracked corners in the current image raise ``SensingFailure("lost_features")``.
+"""
+
+from __future__ import annotations
+
+import math
+import os
+import time
+from typing import NamedTuple
+
+import cv2
+import numpy as np
+
+from epivs_mj.config.scenario import Scenario, estimator_of
+from epivs_mj.config.schema import AUTO
+from epivs_mj.geometry import TARGET, Pose
+from epivs_mj.sensing.reading import Reading, SensingFailure, rms_distance, zoom_fields
+from epivs_mj.vision.fundamental import NO_PARALLAX, PairEstimate, pair_epipoles
+from epivs_mj.vision.measures import EPIPOLES_ONLY, pnp_pose, scale_error
+from epivs_mj.vision.tracker import Tracker, VisionParams, centred, detect_identified
+from epivs_mj.world import render_worker
+from epivs_mj.world.render_worker import RenderWorker
+
+NAN = math.nan
+
+# OpenCV takes as many threads as Mesa's llvmpipe (LP_NUM_THREADS, which sweeps with several workers
+# set to 1; 2 otherwise): the stages run one after the other, and LK, corner detection and
+# refinement split over points, so the numbers are the same with 1 or 2 threads (log.csv identical).
+cv2.setNumThreads(int(os.environ.get("LP_NUM_THREADS", "2")))
+
+
+def params_of(scn: Scenario) -> VisionParams:
+    """Corner pipeline settings from the scenario's ``[vision]``; the codes of its ``scene``."""
+    v = scn.vision
+    return VisionParams(lk_window_px=v.lk_window_px, lk_levels=v.lk_levels,
+                        lk_iterations=v.lk_iterations, lk_eps_px=v.lk_eps_px,
+                        lk_predict=v.lk_predict, fb_max_px=v.fb_max_px,
+                        redetect_every=v.redetect_every, layout=scn.scene)
+
+
+#: ``vision.no_parallax_px = "auto"``: at least this (px). Rendered corners are off their true
+#: image points by about 0.1 px (median) without any added noise; at 0.25 px, a robot 2.3 cm from a
+#: key's position, turned 16 deg from its view, found 0.65 px of homography residual, and the
+#: epipoles of so short a baseline turned it the wrong way (the rendered u-turn route's corner key).
+RENDERED_NO_PARALLAX_PX = 0.5
+
+
+def no_parallax_px(scn: Scenario) -> float:
+    """The homography residual (RMS px) below which a pair has no parallax for ``scn``:
+    ``vision.no_parallax_px``, or for "auto" max(``RENDERED_NO_PARALLAX_PX``, 2.5
+    ``camera.noise_px``): above what the image noise alone leaves (about 2 noise_px RMS for noise
+    in both images)."""
+    v = scn.vision.no_parallax_px
+    return max(RENDERED_NO_PARALLAX_PX, 2.5 * scn.camera.noise_px) if v == AUTO else float(v)
+
+
+class Corners(NamedTuple):
+    """One image's identified corners: ids (N,) ascending and their centre-relative positions
+    (N, 2) (px, with the camera's noise)."""
+
+    ids: np.ndarray
+    pts: np.ndarray
+
+    @staticmethod
+    def empty() -> Corners:
+        return Corners(np.empty(0, dtype=int), np.empty((0, 2)))
+
+    def matched(self, other: Corners) -> tuple[np.ndarray, np.ndarray]:
+        """Positions (M, 2) in self and in other of the ids both hold, by ascending id."""
+        _, ia, ib = np.intersect1d(self.ids, other.ids, assume_unique=True, return_indices=True)
+        return self.pts[ia], other.pts[ib]
+
+
+class RenderedSensing:
+    """Epipoles from rendered onboard images of the MuJoCo plant (``plant.render("onboard")``).
+
+    Args:
+        scn: the scenario (``camera`` for image size and noise, ``vision`` for the pipeline).
+        plant: a ``MujocoPlant`` (``reset``, ``render``).
+        rng: the run's generator, for the image-point noise.
+        worker: the render worker (``render_worker.for_scenario``; "auto" starts one here), or
+            None to render in-process; ``close`` stops it.
+    """
+
+    def __init__(self, scn: Scenario, plant, rng: np.random.Generator,
+                 worker: RenderWorker | None | str = "auto"):
+        self.plant = plant
+        self.cam = scn.camera.camera
+        self.noise = scn.camera.noise_px
+        self.vision = scn.vision
+        self.estimator = estimator_of(scn)
+        self.alpha_e = scn.controller.alpha_e  # the belief the planar estimator uses
+        self.rng = rng
+        self.prm = params_of(scn)
+        self.tracker = Tracker(self.prm)
+        self.min_n = max(8, scn.vision.min_corners)
+        self.planar_px = no_parallax_px(scn)
+        self._i1 = self._i3 = self._i2 = Corners.empty()
+        self._ar: Corners | None = None
+        self._last: dict[str, tuple[float, float]] = {}
+        self._first = False
+        self._match = NAN
+        self.needs = EPIPOLES_ONLY  # set by the loop from the law (``measures.Needs``)
+        self.worker = render_worker.for_scenario(scn, plant.timestep) if worker == "auto" else worker
+        self._cv_threads = cv2.getNumThreads()
+        if self.worker is not None:  # the worker renders on the other core (render_worker)
+            cv2.setNumThreads(1)
+        #: ``ahead(qpos)``, when frames are rendered one ahead in the worker (the loop calls it with
+        #: the next frame's state before each ``measure``); None otherwise.
+        self.ahead = self._ahead if self.worker is not None else None
+        self._now: int | None = None  # the worker's ticket of the frame the next measure reads
+        self._next: int | None = None  # and of the frame after it
+        #: The target image I3 (RGB), when it is given (a route key) rather than rendered at C3.
+        self.target_image: np.ndarray | None = None
+
+    # -- helpers -----------------------------------------------------------------------------
+
+    def _measured(self, ids: np.ndarray, pts: np.ndarray) -> Corners:
+        """Centre-relative corner positions with the camera's Gaussian noise (drawn in the given
+        order), sorted by id."""
+        p = centred(np.asarray(pts, dtype=float).reshape(-1, 2), self.cam.width, self.cam.height)
+        if self.noise > 0.0 and len(p):
+            p = p + self.noise * self.rng.standard_normal(p.shape)
+        order = np.argsort(ids, kind="stable")
+        return Corners(np.asarray(ids)[order], p[order])
+
+    def _pair(self, name: str, pa: np.ndarray, pb: np.ndarray) -> PairEstimate:
+        """Epipoles (e_ab, e_ba) of matched positions (``Corners.matched``), with the guards of
+        the module."""
+        n = len(pa)
+        if n < self.min_n:
+            return PairEstimate(NAN, NAN, n, 0, False, f"{n} correspondences < {self.min_n}")
+        est = pair_epipoles(pa, pb, self.estimator, self.vision.ransac_px, self.planar_px,
+                            alpha=self.alpha_e)
+        if not est.valid:
+            return est
+        prev = self._last.get(name)
+        self._last[name] = (est.e_ab, est.e_ba)
+        lim = self.vision.max_jump_px
+        if prev is not None and max(abs(est.e_ab - prev[0]), abs(est.e_ba - prev[1])) > lim:
+            return est._replace(e_ab=NAN, e_ba=NAN, valid=False, reason=f"jump > {lim:g} px")
+        return est
+
+    def _render(self) -> np.ndarray:
+        """The onboard image of the plant's state now (in the worker, if there is one)."""
+        if self.worker is None:
+            return self.plant.render("onboard")
+        return self._painted(self.worker.render(self.plant.qpos()))
+
+    def _painted(self, image: np.ndarray) -> np.ndarray:
+        occ = self.plant.occlusion  # as ``plant.render`` paints it, at the time of the measure
+        return image if occ is None else occ.paint(image)
+
+    def _ahead(self, qpos: np.ndarray) -> None:
+        """Start rendering the next frame (state ``qpos``); the one before becomes the current."""
+        if self._now is not None:  # a frame no measure read (dropped): let it go
+            self.worker.result(self._now)
+        self._now, self._next = self._next, self.worker.submit(qpos)
+
+    def close(self) -> None:
+        """Stop the render worker, if any."""
+        if self.worker is not None:
+            self.worker.close()
+            cv2.setNumThreads(self._cv_threads)
+
+    # -- the Sensing protocol ----------------------------------------------------------------
+
+    def start(self, c1: Pose) -> tuple[float, float]:
+        """Render I3 at the target (or take ``target_image``) and I1 at ``c1``; return (e13, e31)
+        from the I1-I3 pair."""
+        if self.target_image is None:
+            self.plant.reset(TARGET)
+            i3 = detect_identified(self._render(), self.prm)
+        else:
+            i3 = detect_identified(self.target_image, self.prm)
+        self.plant.reset(c1)  # exactly a fresh reset at C1: set_pose resets the whole state
+        self.tracker = Tracker(self.prm)
+        self.tracker.start(self._render())
+        self._last = {}
+        self._ar = None
+        self._first = True
+        for what, n in (("target image I3", len(i3)), ("initial image I1", len(self.tracker))):
+            if n < self.min_n:
+                raise SensingFailure(
+                    "too_few_features", f"the {what} has {n} identified corners, fewer than "
+                    f"vision.min_corners = {self.min_n}: the patterns are not in view")
+        self._i3 = self._measured(np.fromiter(i3, int, len(i3)), np.array(list(i3.values())))
+        self._i1 = self._measured(self.tracker.ids, self.tracker.pts)
+        shared = len(np.intersect1d(self._i1.ids, self._i3.ids, assume_unique=True))
+        if shared < self.min_n:
+            raise SensingFailure(
+                "too_few_features", f"the initial image I1 shares {shared} identified corners with "
+                f"the target image I3, fewer than vision.min_corners = {self.min_n}: the patterns "
+                "that the target sees are out of view from this start")
+        p13 = self._pair("13", *self._i1.matched(self._i3))
+        if not p13.valid:
+            raise SensingFailure("degenerate_geometry", f"I1-I3 ({p13.n} correspondences): "
+                                 f"{p13.reason}")
+        return p13.e_ab, p13.e_ba
+
+    def retarget(self, key) -> tuple[float, float, Reading]:
+        """The next route segment: the current image's corners become I1, the key's image
+        (``key.image``, RGB) the target I3; (e13, e31) and the current image's reading against it."""
+        i3 = detect_identified(key.image, self.prm)
+        self._i3 = self._measured(np.fromiter(i3, int, len(i3)), np.array(list(i3.values())))
+        self._i1, self._ar, self._last = self._i2, None, {}
+        shared = len(np.intersect1d(self._i1.ids, self._i3.ids, assume_unique=True))
+        if shared < self.min_n:
+            raise SensingFailure("lost_key", f"key {key.index} shares {shared} identified corners "
+                                 f"with the current view, fewer than vision.min_corners = "
+                                 f"{self.min_n}")
+        p13 = self._pair("13", *self._i1.matched(self._i3))
+        if not p13.valid and p13.reason != NO_PARALLAX:  # no parallax: the key is a turn away
+            raise SensingFailure("lost_key", f"key {key.index}: I1-I3 ({p13.n} correspondences): "
+                                 f"{p13.reason}")
+        self._first = p13.valid
+        return p13.e_ab, p13.e_ba, self._read(*([time.perf_counter()] * 3))
+
+    def measure(self, c2: Pose) -> Reading:
+        """Render I2 and measure; ``c2`` (the true pose) is not used."""
+        del c2
+        t0 = time.perf_counter()
+        if self._now is not None:  # rendered during the last period (render_ms: the wait for it)
+            img = self._painted(self.worker.result(self._now))
+            self._now = None
+        else:
+            img = self._render()
+        self.last_image = img  # the current image I2, kept for run videos (epivs_mj.outputs.video)
+        t1 = time.perf_counter()
+        self.tracker.update(img)
+        t2 = time.perf_counter()
+        if len(self.tracker) < self.min_n:
+            raise SensingFailure(
+                "lost_features", f"the current image tracks {len(self.tracker)} corners, fewer than "
+                f"vision.min_corners = {self.min_n}")
+        self._i2 = self._measured(self.tracker.ids, self.tracker.pts)
+        return self._read(t0, t1, t2)
+
+    def _read(self, t0: float, t1: float, t2: float) -> Reading:
+        """The reading of the current image's corners ``_i2`` (t0-t2: when it was taken and
+        tracked)."""
+        p2, p3 = self._i2.matched(self._i3)  # for the I2-I3 pair and the arrival check
+        p23 = self._pair("23", p2, p3)
+        p12 = self._pair("12", *self._i1.matched(self._i2))
+        par = self._pair("22ar", *self._i2.matched(self._ar)) if self._ar is not None else None
+        t3 = time.perf_counter()
+        if self._first and not p23.valid:  # the controller cannot start from a NaN e23(0), e32(0)
+            raise SensingFailure("degenerate_geometry", f"I2-I3 at the start: {p23.reason}")
+        self._first = False
+        problems = [f"I2-I3: {p23.reason}" if not p23.valid else "",
+                    f"I1-I2: {p12.reason}" if not p12.valid else "",
+                    f"I2-I2ar: {par.reason}" if par is not None and not par.valid else ""]
+        match = self._match = rms_distance(p2, p3) if len(p2) else NAN
+        r = Reading(
+            e23=p23.e_ab, e32=p23.e_ba, e12=p12.e_ab, e21=p12.e_ba,
+            n12=p12.n, n23=p23.n, inliers12=p12.inliers, inliers23=p23.inliers, match23_px=match,
+            no_parallax23=p23.reason == NO_PARALLAX,
+            render_ms=(t1 - t0) * 1e3, track_ms=(t2 - t1) * 1e3, estimate_ms=(t3 - t2) * 1e3,
+            problem="; ".join(p for p in problems if p),
+        )
+        if par is not None:
+            r = r._replace(e22ar=par.e_ab, e2ar2=par.e_ba, n22ar=par.n, inliers22ar=par.inliers)
+        if self.needs.pose:  # PnP on the identified corners, whose 3D positions are known
+            from epivs_mj.world.patterns import layout, pattern_corners
+
+            r = r.with_pose(pnp_pose(pattern_corners(layout(self.prm.layout))[self._i2.ids], self._i2.pts,
+                                     self.needs.alpha_e))
+        if self.needs.scale:
+            r = r._replace(scale23=scale_error(p2, p3), **zoom_fields(p2, p3))
+        return r
+
+    def store_aligned(self) -> None:
+        """Keep the current image's (noisy) corners as I2ar (end of step 1, eq. 22)."""
+        self._ar = self._i2
+        self._last.pop("22ar", None)
+
+    def target_match_px(self) -> float:
+        """The ``match23_px`` of the last ``measure``."""
+        return self._match

@@ -1,0 +1,3 @@
+"""Studies over many runs: parameter sweeps (``sweep``), the laws side by side (``compare``), the
+paper's figures (``reproduce``) and the speed benchmark (``bench``).
+"""

@@ -1,0 +1,390 @@
+"""A render worker: the onboard camera rendered in a second process, one frame ahead of the vision.
+
+MuJoCo holds the GIL while it renders, so a renderer that is to run beside the vision needs its own
+process. ``RenderWorker`` spawns one with its own ``MjModel`` / ``MjData`` of the scene (the same
+camera intrinsics and vision settings as the plant's, ``world.World`` and ``rendering.Renderer``).
+It is fed generalised positions (qpos) and writes the uint8 RGB image into one of two
+shared-memory slots (``multiprocessing.shared_memory``), so that one frame can be rendered while
+the previous one is being read: ``submit(qpos)`` returns at once, ``result(ticket)`` waits for that
+frame. Images depend on positions only, so they are the plant's own renders, byte for byte.
+
+Start: the process imports MuJoCo and the world before it is told which camera and scene to build
+(``configure``), so a command line that names a rendered run can ``prestart`` it first thing and
+let it import while the scenario is read; ``for_scenario`` then configures that one. This module
+itself imports no more than the standard library, for that first call.
+
+Shutdown: ``close`` stops the process (asked, then terminated, then killed) and unlinks the
+shared memory; it runs on every exit path of its owner, and at interpreter exit as a last resort.
+The process is a daemon and also leaves when its pipe closes (its parent died). A worker that
+cannot render (no OpenGL backend) reports the one-line ``RenderBackendError`` of the parent side.
+"""
+
+from __future__ import annotations
+
+import atexit
+import contextlib
+import multiprocessing as mp
+import os
+import secrets
+import sys
+import weakref
+from collections.abc import Iterator
+from multiprocessing import shared_memory
+from multiprocessing.connection import Connection
+from typing import TYPE_CHECKING
+
+if TYPE_CHECKING:
+    import numpy as np
+
+    from epivs_mj.config.scenario import Scenario
+    from epivs_mj.geometry import Camera
+
+#: Seconds to wait for the worker to start (imports, model, GL context) and for one frame.
+START_TIMEOUT_S = 60.0
+FRAME_TIMEOUT_S = 30.0
+SLOTS = 2
+
+
+class RenderWorkerError(RuntimeError):
+    """The render worker could not start or died; the message says why."""
+
+
+def _serve(conn: Connection) -> None:
+    """The worker's main loop: imports, then ('configure', camera, slot names, scene) -> ('ready',
+    backend); ('render', slot, qpos) -> ('done', slot); ('stop',) or EOF ends it."""
+    # One core each: llvmpipe on one thread here, the vision on one in the parent. Two parallel
+    # pools on two cores wait on each other's descheduled threads (measured: slower than one
+    # process rendering and tracking in turn).
+    os.environ["LP_NUM_THREADS"] = "1"
+    slots: list[shared_memory.SharedMemory] = []
+    views: list[np.ndarray] = []
+    try:
+        try:
+            import mujoco
+            import numpy as np
+
+            from epivs_mj.world.physics import World
+            from epivs_mj.world.rendering import Renderer
+
+            try:
+                msg = conn.recv()
+            except (EOFError, OSError):  # the parent is gone, or needs no worker after all
+                return
+            if msg[0] != "configure":
+                return
+            _, camera, names, scene = msg
+            slots.extend(shared_memory.SharedMemory(name=n) for n in names)
+            world = World(camera, scene=scene)
+            renderer = Renderer(world.model)
+            model, data = world.model, world.data
+            shape = (camera.height, camera.width, 3)
+            views.extend(np.ndarray(shape, np.uint8, buffer=s.buf) for s in slots)
+            renderer.render(data, "onboard")  # the GL context and its first frame, before 'ready'
+        except Exception as exc:  # noqa: BLE001 - reported to the parent as one line
+            conn.send(("error", type(exc).__name__, str(exc)))
+            return
+        conn.send(("ready", renderer.backend))
+        while True:
+            try:
+                msg = conn.recv()
+            except (EOFError, OSError):  # the parent is gone
+                return
+            if msg[0] != "render":
+                return
+            _, slot, qpos = msg
+            try:
+                data.qpos[:] = qpos
+                mujoco.mj_kinematics(model, data)
+                mujoco.mj_camlight(model, data)
+                views[slot][...] = renderer.render(data, "onboard")
+            except Exception as exc:  # noqa: BLE001
+                conn.send(("error", type(exc).__name__, str(exc)))
+                return
+            conn.send(("done", slot))
+    finally:
+        views.clear()
+        for s in slots:
+            try:
+                s.close()
+            except BufferError:
+                pass
+        # Nothing of this process is left to flush (its answers are sent, its shared memory is
+        # the parent's): leave without the interpreter's teardown and the GL context's, which
+        # the parent's close waited 0.12-0.14 s for at the end of every run.
+        conn.close()
+        os._exit(0)
+
+
+def _shutdown(proc: mp.process.BaseProcess | None, conn: Connection | None,
+              slots: list[shared_memory.SharedMemory]) -> None:
+    """Stop the process and free the shared memory (idempotent)."""
+    if conn is not None:
+        try:
+            conn.send(("stop",))
+        except (OSError, ValueError):
+            pass
+    if proc is not None:
+        proc.join(2.0)
+        if proc.is_alive():
+            proc.terminate()
+            proc.join(2.0)
+        if proc.is_alive():
+            proc.kill()
+            proc.join(2.0)
+    if conn is not None:
+        conn.close()
+    for s in slots:
+        try:
+            s.unlink()
+        except FileNotFoundError:
+            pass
+        try:
+            s.close()
+        except BufferError:  # a view of it is still alive; the memory goes with the process
+            pass
+
+
+@contextlib.contextmanager
+def _main_not_imported() -> Iterator[None]:
+    """Spawn without re-running the parent's ``__main__`` in the child (the CLI and all it
+    imports: a few hundred ms of the worker's start); ``_serve`` needs this package only."""
+    main = sys.modules.get("__main__")
+    saved = {k: getattr(main, k) for k in ("__spec__", "__file__") if hasattr(main, k)}
+    try:
+        if main is not None:
+            main.__spec__ = None
+            if hasattr(main, "__file__"):
+                del main.__file__
+        yield
+    finally:
+        for k, v in saved.items():
+            setattr(main, k, v)
+
+
+_tracker = {"live": 0, "ours": False}
+
+
+def _tracker_started() -> None:
+    """Count a live worker; note whether its start also started multiprocessing's resource tracker
+    (a process that unlinks shared memory that a killed parent leaves)."""
+    from multiprocessing import resource_tracker
+
+    if _tracker["live"] == 0:
+        _tracker["ours"] = getattr(resource_tracker._resource_tracker, "_fd", 0) is None
+    _tracker["live"] += 1
+
+
+def _tracker_done() -> None:
+    """With the last live worker gone, stop the resource tracker if a worker started it, so that
+    no process outlives the run (it would exit, unreaped, only after this one)."""
+    from multiprocessing import resource_tracker
+
+    _tracker["live"] = max(0, _tracker["live"] - 1)
+    if _tracker["live"] == 0 and _tracker["ours"]:
+        _tracker["ours"] = False
+        stop = getattr(resource_tracker._resource_tracker, "_stop", None)
+        if stop is not None:
+            stop()
+
+
+class RenderWorker:
+    """The onboard camera of ``camera`` in the world ``scene`` (``world.scene_path``) rendered in a
+    second process (see the module).
+
+    Raises ``RenderWorkerError`` when no process can be started here (e.g. inside a daemonic
+    pool worker) and ``rendering.RenderBackendError`` when the worker cannot render.
+    """
+
+    def __init__(self, camera: Camera | None = None, scene: str = "lab"):
+        self.scene = scene
+        self.shape: tuple[int, int, int] | None = None
+        self._slots: list[shared_memory.SharedMemory] = []
+        self._views: list[np.ndarray] = []
+        self._proc = None
+        self._conn = None
+        _tracker_started()
+        self._finalizer = weakref.finalize(self, _shutdown, None, None, self._slots)
+        try:
+            ctx = mp.get_context("spawn")  # no inherited GL, OpenCV or thread state
+            self._conn, child = ctx.Pipe()
+            self._proc = ctx.Process(target=_serve, name="epivs-render", args=(child,), daemon=True)
+            with _main_not_imported():
+                self._proc.start()
+            child.close()
+        except (AssertionError, OSError, RuntimeError) as exc:  # e.g. a daemonic parent
+            self.close()
+            raise RenderWorkerError(f"cannot start a render worker: {exc}") from exc
+        self._finalizer.detach()
+        self._finalizer = weakref.finalize(self, _shutdown, self._proc, self._conn, self._slots)
+        atexit.register(self._finalizer)
+        self._ready = False
+        self._next = 0  # the slot of the next submit
+        self._out: list[int] = []  # slots in flight, oldest first
+        if camera is not None:
+            self.configure(camera, scene)
+
+    def configure(self, camera: Camera, scene: str = "lab") -> None:
+        """Have the process build the world ``scene`` with ``camera`` (once): the shared-memory
+        slots of its images, its model and its GL context; ``wait_ready`` waits for that."""
+        import numpy as np
+
+        if self.shape is not None:
+            raise RenderWorkerError("this render worker is configured already")
+        self.scene, self.shape = scene, (camera.height, camera.width, 3)
+        nbytes = camera.height * camera.width * 3
+        try:
+            for _ in range(SLOTS):  # named after this process: whose segment it is shows
+                name = f"epivs_{os.getpid()}_{secrets.token_hex(4)}"
+                self._slots.append(shared_memory.SharedMemory(name=name, create=True, size=nbytes))
+        except OSError as exc:
+            raise RenderWorkerError(f"cannot start a render worker: {exc}") from exc
+        self._views = [np.ndarray(self.shape, np.uint8, buffer=s.buf) for s in self._slots]
+        self._send(("configure", camera, [s.name for s in self._slots], scene))
+
+    def _send(self, msg: tuple) -> None:
+        try:
+            self._conn.send(msg)
+        except OSError as exc:  # BrokenPipeError: the worker has exited, maybe with its reason
+            if not self._ready and self.shape is not None:
+                self.wait_ready()  # raises the worker's own error (e.g. RenderBackendError)
+            raise RenderWorkerError("the render worker died") from exc
+
+    def _recv(self, timeout: float) -> tuple:
+        if not self._conn.poll(timeout):
+            raise RenderWorkerError(f"the render worker gave no answer in {timeout:g} s")
+        try:
+            msg = self._conn.recv()
+        except (EOFError, OSError) as exc:
+            raise RenderWorkerError("the render worker died") from exc
+        if msg[0] == "error":
+            _, kind, text = msg
+            if kind == "RenderBackendError":
+                from epivs_mj.world.rendering import RenderBackendError
+
+                raise RenderBackendError(text)
+            raise RenderWorkerError(f"render worker: {kind}: {text}")
+        return msg
+
+    def wait_ready(self) -> str:
+        """Wait for the worker's first frame; return its GL backend."""
+        if self.shape is None:
+            raise RenderWorkerError("the render worker is not configured")
+        if not self._ready:
+            msg = self._recv(START_TIMEOUT_S)
+            self._ready = True
+            self.backend = msg[1]
+        return self.backend
+
+    def submit(self, qpos: np.ndarray) -> int:
+        """Start rendering the frame at ``qpos``; returns its ticket (for ``result``)."""
+        if len(self._out) >= SLOTS:
+            raise RenderWorkerError("both render slots are in flight")
+        import numpy as np
+
+        if self.shape is None:
+            raise RenderWorkerError("the render worker is not configured")
+        slot = self._next
+        self._send(("render", slot, np.array(qpos, dtype=float)))
+        self._next = (slot + 1) % SLOTS
+        self._out.append(slot)
+        return slot
+
+    def result(self, ticket: int) -> np.ndarray:
+        """The image (H, W, 3) uint8 (a copy) of the frame ``ticket``; older frames are dropped."""
+        self.wait_ready()
+        if ticket not in self._out:
+            raise RenderWorkerError(f"frame {ticket} is not in flight")
+        while self._out:
+            slot = self._out.pop(0)
+            msg = self._recv(FRAME_TIMEOUT_S)
+            assert msg == ("done", slot), msg
+            if slot == ticket:
+                return self._views[slot].copy()
+        raise AssertionError("unreachable")
+
+    def render(self, qpos: np.ndarray) -> np.ndarray:
+        """The image at ``qpos``, rendered now (waits for any frame in flight first)."""
+        return self.result(self.submit(qpos))
+
+    @property
+    def pid(self) -> int | None:
+        return self._proc.pid if self._proc is not None else None
+
+    def close(self) -> None:
+        """Stop the worker and free its shared memory; safe to call more than once."""
+        self._views = []
+        if self._finalizer.alive:
+            self._finalizer()
+            _tracker_done()
+        atexit.unregister(self._finalizer)
+
+
+#: The worker ``prestart`` started, until ``for_scenario`` takes it.
+_early: list[RenderWorker] = []
+
+
+def prestart(scenario: str, overrides: list[str] | tuple[str, ...] = ()) -> None:
+    """Start the render worker of the run a command line names (``epivs-mj run SCENARIO --set
+    ...``) before anything else is imported, when its file says ``sensing = "rendered"``: the
+    worker's imports (about half of its start) then go on while this process reads the scenario.
+    ``for_scenario`` takes it; a guess that proves wrong costs a process that is stopped."""
+    if _early or not available() or not _says_rendered(scenario, overrides):
+        return
+    try:
+        _early.append(RenderWorker())
+    except RenderWorkerError:
+        pass
+
+
+def drop_prestarted() -> None:
+    """Stop the ``prestart`` worker if no run took it (the command failed before its run)."""
+    while _early:
+        _early.pop().close()
+
+
+def _says_rendered(scenario: str, overrides: list[str] | tuple[str, ...]) -> bool:
+    """Whether the scenario file (a path, or a shipped name) and the ``--set`` overrides give
+    ``sensing = "rendered"`` (a guess: any error in them is left to the scenario's own reading)."""
+    from pathlib import Path
+
+    from epivs_mj.config.shipped import resolve, tomllib
+
+    sensing = None
+    for item in overrides:
+        key, _, value = item.partition("=")
+        if key.strip() == "sensing":
+            sensing = value.strip().strip("'\"")
+    if sensing is None:
+        try:
+            path = Path(scenario) if Path(scenario).is_file() else resolve(scenario)
+            sensing = tomllib.loads(path.read_text()).get("sensing")
+        except Exception:  # noqa: BLE001 - the scenario's own reading reports it
+            return False
+    return sensing == "rendered"
+
+
+def for_scenario(scn: Scenario, timestep: float) -> RenderWorker | None:
+    """A render worker for a rendered run when the loop can render one frame ahead (latency at
+    least one control period, in whole plant steps of ``timestep``) and this process may start
+    one; None to render in-process. It renders the scenario's ``scene``; it is the ``prestart``
+    one if there is one. Started early, it gets ready while the caller imports on."""
+    early = _early.pop() if _early else None
+    cam = scn.camera
+    if round(cam.latency_s / timestep) < round(1.0 / (cam.rate_hz * timestep)) or not available():
+        if early is not None:
+            early.close()
+        return None
+    try:
+        if early is not None:
+            early.configure(cam.camera, scn.scene)
+            return early
+        return RenderWorker(cam.camera, scn.scene)
+    except RenderWorkerError:
+        if early is not None:
+            early.close()
+        return None
+
+
+def available() -> bool:
+    """Whether this process may start a render worker (daemonic processes may not have children)."""
+    return not mp.current_process().daemon and os.environ.get("EPIVS_MJ_RENDER_WORKER", "1") != "0"
