@@ -1,9 +1,9 @@
-"""The settings of the paper's law (``[controller]`` keys): one list, its profiles, and the rules
-that resolve its ``"auto"`` settings for a loop's rate and latency.
+"""The settings of the paper's law (``[controller]`` keys): one list and its profiles.
 
 ``Gains`` is the one list of the law's beliefs, gains and options; ``PROFILE_DEFAULTS`` the
 defaults that the ``paper`` and ``printed`` profiles change (the dataclass defaults are
-``robust``); ``Gains.resolved`` the ``"auto"`` rules (``scenario.gains_of``: a scenario's).
+``robust``); ``Gains.resolved`` applies the ``"auto"`` rules of ``auto`` for a loop's rate and
+latency (``scenario.gains_of``: a scenario's).
 """
 
 from __future__ import annotations
@@ -11,11 +11,10 @@ from __future__ import annotations
 import math
 from dataclasses import dataclass, replace
 
+from epivs_mj.config import auto
 from epivs_mj.config.schema import AUTO, MAX_DISTANCE_M, MAX_DURATION_S, MAX_GAIN, setting
 
 PROFILES = ("robust", "paper", "printed")
-#: boundary_px = auto spans what e23 moves under the bounded rotation in this many delays.
-BOUNDARY_DELAYS = 2.0
 
 
 @dataclass(frozen=True)
@@ -25,7 +24,7 @@ class Gains:
     Units are the scenario's (mm, m, s, deg); the law reads the derived properties (``alpha_e``,
     ``T``, ``T_h``, ``w_max``, ...). The dataclass defaults are the ``robust`` profile; ``paper`` and
     ``printed`` change the defaults in ``PROFILE_DEFAULTS``. Settings that are ``"auto"`` are derived
-    from the control period and latency by ``resolved`` (rules in its docstring).
+    from the control period and latency by ``resolved`` (rules in ``auto``).
     """
 
     profile: str = setting("robust", "which defaults the keys not given take: robust (this project's, "
@@ -214,21 +213,17 @@ class Gains:
         """The settings with every ``"auto"`` replaced by its rule, for a loop at ``rate_hz`` whose
         commands act ``latency_s`` after their image. With tau = 1 / rate_hz + latency_s:
 
-        - threshold_rad = max(0.03, 0.4 tau): the decoupled v grows as 1 / sin(phi2 - psi2); with a
-          delay it saturates and overshoots just outside the paper's band (0.03 rad at 50 Hz);
-        - boundary_px = 2 alpha_e k_w tau: e23 moves alpha_e k_w tau under the bounded rotation
-          within one delay; a layer of two delays keeps the loop gain k_w alpha_e / boundary at
-          1 / (2 tau), which the delay (and the wheels' lag) leaves stable, where a thinner layer
-          limit-cycles;
+        - threshold_rad = max(0.03, 0.4 tau) (``auto.threshold_rad``);
+        - boundary_px = 2 alpha_e k_w tau (``auto.boundary_px``);
         - stop_px, stop_heading_px stay ``"auto"``: the law scales them every period
           (``EpipolarSMC._arrived``).
         """
         tau = 1.0 / rate_hz + latency_s
         kw: dict[str, float] = {}
         if self.threshold_rad == AUTO:
-            kw["threshold_rad"] = max(0.03, 0.4 * tau)
+            kw["threshold_rad"] = auto.threshold_rad(tau)
         if self.boundary_px == AUTO:
-            kw["boundary_px"] = BOUNDARY_DELAYS * self.alpha_e * self.k_w * tau
+            kw["boundary_px"] = auto.boundary_px(self.alpha_e, self.k_w, tau)
         return replace(self, **kw)
 
 

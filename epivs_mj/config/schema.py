@@ -1,9 +1,9 @@
 """Schema fields: one declaration per setting, with its default, one-line doc and checks.
 
-Every validated setting of a scenario (``scenario.Scenario``) and of the law
-(``controller.Gains``) is a dataclass field made by ``setting``; ``scenario`` reads the metadata to
-validate TOML input and to write docs/scenarios.md. Pure Python, no imports beyond the standard
-library, so that the controller can declare its own settings.
+Every validated setting of a scenario (``tables.Scenario``) and of the law (``gains.Gains``) is a
+dataclass field made by ``setting``; ``validate`` reads the metadata to validate TOML input and
+``key_table`` to write the table of docs/scenarios.md. Pure Python, no imports beyond the standard
+library, so that the law's settings can be declared below everything else.
 """
 
 from __future__ import annotations
@@ -32,6 +32,9 @@ MAX_GAIN = 1000.0  #: the law's gains (the paper's are 1 or 0.1)
 
 #: The value of a setting that the law derives from the scenario (rate, latency) by a documented rule.
 AUTO = "auto"
+
+#: The bound checks ``setting`` takes, in the order they are checked, with their words.
+BOUNDS = (("gt", ">"), ("ge", ">="), ("lt", "<"), ("le", "<="))
 
 
 def setting(default: Any, doc: str, **check: Any) -> Any:

@@ -1,0 +1,71 @@
+"""The ``"auto"`` rules: what a setting that a scenario leaves at ``"auto"`` becomes, in one place.
+
+One small pure function per setting, of plain values (so that the law's settings, ``gains.Gains``,
+can use them below the scenario's tables); each docstring gives the rule and why. The callers:
+``Gains.resolved`` (``threshold_rad``, ``boundary_px``), ``scenario.estimator_of``
+(``vision.estimator``), ``sensing.factory`` (``vision.estimator`` of points sensing,
+``points.cloud``) and ``sensing.rendered`` (``vision.no_parallax_px``). ``controller.stop_px`` and
+``controller.stop_heading_px`` stay ``"auto"`` here: the law scales them every period
+(``EpipolarSMC._arrived``).
+"""
+
+from __future__ import annotations
+
+from epivs_mj.config.schema import AUTO
+
+#: boundary_px = auto spans what e23 moves under the bounded rotation in this many delays.
+BOUNDARY_DELAYS = 2.0
+
+#: ``vision.no_parallax_px = "auto"``: at least this (px). Rendered corners are off their true
+#: image points by about 0.1 px (median) without any added noise; at 0.25 px, a robot 2.3 cm from a
+#: key's position, turned 16 deg from its view, found 0.65 px of homography residual, and the
+#: epipoles of so short a baseline turned it the wrong way (the rendered u-turn route's corner key).
+RENDERED_NO_PARALLAX_PX = 0.5
+
+
+def threshold_rad(tau: float) -> float:
+    """``controller.threshold_rad`` (T_h) for a delay ``tau`` = period + latency (s):
+    max(0.03, 0.4 tau). The decoupled v grows as 1 / sin(phi2 - psi2); with a delay it saturates
+    and overshoots just outside the paper's band (0.03 rad at 50 Hz)."""
+    return max(0.03, 0.4 * tau)
+
+
+def boundary_px(alpha_e: float, k_w: float, tau: float) -> float:
+    """``controller.boundary_px``: 2 alpha_e k_w tau (``BOUNDARY_DELAYS``). e23 moves
+    alpha_e k_w tau under the bounded rotation within one delay; a layer of two delays keeps the
+    loop gain k_w alpha_e / boundary at 1 / (2 tau), which the delay (and the wheels' lag) leaves
+    stable, where a thinner layer limit-cycles."""
+    return BOUNDARY_DELAYS * alpha_e * k_w * tau
+
+
+def estimator(name: str, sensing: str, route_active: bool) -> str:
+    """``vision.estimator``: the name, or for "auto" planar on a [route] (the 2-parameter essential
+    matrix of a level camera moving in the plane), else as before the planar estimator came: magsac
+    for rendered sensing, the paper's 8point otherwise (so results off routes did not change)."""
+    if name != AUTO:
+        return name
+    return "planar" if route_active else ("magsac" if sensing == "rendered" else "8point")
+
+
+def points_estimator(name: str, route_active: bool) -> str:
+    """``vision.estimator`` of ``sensing = "points"``: planar when named, or for "auto" on a
+    [route]; the paper's 8point otherwise, whatever robust estimator is named (the settings of
+    [vision] are the rendered pipeline's; points sensing ran the paper's 8-point before there was a
+    choice, and still does off routes)."""
+    return estimator(name, "points", route_active) if name in (AUTO, "planar") else "8point"
+
+
+def point_cloud(name: str, plant: str, route_active: bool) -> str:
+    """``points.cloud``: the name, or for "auto" the MuJoCo scene's pattern corners (patterns) on
+    the mujoco plant or a [route] (the points that world holds), the paper's cloud of two large
+    planes otherwise."""
+    if name != AUTO:
+        return name
+    return "patterns" if plant == "mujoco" or route_active else "paper"
+
+
+def no_parallax_px(value: float | str, noise_px: float) -> float:
+    """``vision.no_parallax_px``: the homography residual (RMS px) below which a pair has no
+    parallax: the number, or for "auto" max(``RENDERED_NO_PARALLAX_PX``, 2.5 ``camera.noise_px``):
+    above what the image noise alone leaves (about 2 noise_px RMS for noise in both images)."""
+    return max(RENDERED_NO_PARALLAX_PX, 2.5 * noise_px) if value == AUTO else float(value)

@@ -1,0 +1,251 @@
+"""The tables of a scenario file: one frozen dataclass per TOML table, and ``Scenario``, the tree.
+
+Every key, its type, default, doc and range is declared once here (``schema.setting``; the
+``[controller]`` table is ``laws.ControllerSpec``); ``docs/scenarios.md`` documents them
+(``key_table``).
+"""
+
+from __future__ import annotations
+
+import math
+from dataclasses import dataclass, field
+
+from epivs_mj.config.laws import ControllerSpec
+from epivs_mj.config.schema import AUTO, MAX_DISTANCE_M, MAX_DURATION_S, MAX_LATENCY_S, MAX_START_M
+from epivs_mj.config.schema import setting as _f
+from epivs_mj.geometry import Camera, Pose
+
+#: Longest taught path (m): a teach drives it, so its time stays bounded.
+MAX_ROUTE_M = 500.0
+
+#: The worlds ``scene`` picks from (``world.physics.scene_path``).
+SCENES = ("lab", "route")
+
+
+@dataclass(frozen=True)
+class StartSpec:
+    """Initial pose C1 in the target frame of eq. (2)."""
+
+    x: float = _f(-1.0, "lateral position x1 (m)", ge=-MAX_START_M, le=MAX_START_M)
+    z: float = _f(-3.0, "forward position z1 (m); the start must be behind the target, by at "
+                  "least 0.1 m", ge=-MAX_START_M, le=-0.1)
+    phi_deg: float = _f(0.0, "heading phi1 (deg)", gt=-90.0, lt=90.0)
+
+    @property
+    def pose(self) -> Pose:
+        return Pose(self.x, self.z, math.radians(self.phi_deg))
+
+
+@dataclass(frozen=True)
+class CameraSpec:
+    """The true camera: what renders or projects, and when."""
+
+    width: int = _f(640, "image width (px)", ge=16, le=4096)
+    height: int = _f(480, "image height (px)", ge=16, le=4096)
+    focal_mm: float = _f(6.0, "true focal length f (mm)", ge=0.1, le=1000.0)
+    pixel_um: float = _f(10.0, "pixel size (um); alpha_x = f / pixel size", ge=0.1, le=100.0)
+    principal_px: tuple = _f((0.0, 0.0), "offset of the true principal point from the image centre "
+                             "(px); it stays inside the image", length=2, ge=-2048.0, le=2048.0)
+    noise_px: float = _f(0.0, "std of Gaussian noise on every image point (px)", ge=0.0, le=20.0)
+    rate_hz: float = _f(10.0, "control (and frame) rate (Hz); at most 1 / sim.timestep_s", ge=0.1,
+                        le=1000.0)
+    latency_s: float = _f(0.0, "a command acts this long after the image it came from (s)", ge=0.0,
+                          le=MAX_LATENCY_S)
+
+    @property
+    def camera(self) -> Camera:
+        return Camera(self.width, self.height, self.focal_mm, self.pixel_um,
+                      (float(self.principal_px[0]), float(self.principal_px[1])))
+
+
+@dataclass(frozen=True)
+class SimSpec:
+    """Simulation clock."""
+
+    timestep_s: float = _f(0.002, "plant timestep (s); control period and latency are whole "
+                           "multiples of it", ge=1e-4, le=0.1)
+
+
+@dataclass(frozen=True)
+class PointsSpec:
+    """The 3D points of ``sensing = "points"``."""
+
+    cloud: str = _f("auto", "point cloud: paper (two large planes), patterns (the MuJoCo scene's "
+                    "corners) or auto (patterns on the mujoco plant, paper otherwise)",
+                    choices=("auto", "paper", "patterns"))
+
+
+@dataclass(frozen=True)
+class VisionSpec:
+    """The image pipeline of ``sensing = "rendered"`` (corners, Lucas-Kanade, F, epipoles)."""
+
+    estimator: str = _f("auto", "epipole estimator: magsac (MAGSAC++), ransac or lmeds (robust, "
+                        "the inliers refitted by the 8-point algorithm and refined to the least "
+                        "Sampson error), 8point (the paper's plain algorithm on every "
+                        "correspondence), planar (the 2-parameter essential matrix of a level camera "
+                        "moving in the plane, epivs_mj.vision.planar, with the controller's alpha) or auto "
+                        "(planar on a [route], magsac otherwise; points sensing: planar on a "
+                        "[route], the paper's 8point otherwise)",
+                        choices=("auto", "magsac", "ransac", "lmeds", "8point", "planar"))
+    ransac_px: float = _f(1.0, "inlier threshold of magsac / ransac (px)", gt=0.0, le=100.0)
+    min_corners: int = _f(30, "fewest correspondences a pair may have before it is invalid; the run "
+                          "stops when the current image tracks fewer", ge=8, le=100_000)
+    lk_window_px: int = _f(11, "Lucas-Kanade window size (px)", ge=5, le=101)
+    lk_levels: int = _f(3, "Lucas-Kanade pyramid levels", ge=0, le=8)
+    lk_iterations: int = _f(30, "forward Lucas-Kanade: most iterations per pyramid level (10 at "
+                            "lk_eps_px = 0.05: a call is a third cheaper, but with lk_predict a lab "
+                            "drive's tracking is no faster and the lab grid's e23, e32 are 3% "
+                            "worse; the forward-backward check keeps 30)", ge=1, le=1000)
+    lk_eps_px: float = _f(0.01, "forward Lucas-Kanade: a pyramid level ends at a step below this (px "
+                          "at that level; each track is re-refined to its corner after it; the "
+                          "forward-backward check keeps 0.01)", gt=0.0, le=10.0)
+    lk_predict: bool = _f(True, "forward Lucas-Kanade starts each track at its position plus its "
+                          "displacement into the last frame (a new track: the median one); false: "
+                          "at its position (at 0.4 rad/s on the spot, 25 px a frame, that slips "
+                          "about 8x as many tracks a square off)")
+    redetect_every: int = _f(3, "frames between re-detections and re-identifications of the corners "
+                             "(lost ones come back, slipped tracks go); the frames between are "
+                             "tracked only, but one whose tracking drops more than 4 tracks or "
+                             "keeps more than 20 unverified ones is re-detected at once (1: every "
+                             "frame)", ge=1, le=100_000)
+    fb_max_px: float = _f(0.5, "forward-backward tracking error above which a track is dropped "
+                          "(px; checked on the tracks whose colour code does not verify at their "
+                          "new position)", gt=0.0, le=1000.0)
+    max_jump_px: float = _f(200.0, "an epipole that moves more than this in one period (far from the "
+                            "target) is flagged implausible and held (px)", gt=0.0, le=1e6)
+    no_parallax_px: float = _f(AUTO, "a pair whose corners a homography explains to within this RMS "
+                               "(px) has no parallax (a planar scene, a turn on the spot, views too "
+                               "close): no epipoles, and Reading.no_parallax23 for I2-I3; auto: "
+                               "max(0.5, 2.5 camera.noise_px) (the floor was 0.25 px: a robot 2.3 cm "
+                               "from a route key's position found 0.65 px and took the epipoles of "
+                               "so short a baseline)", gt=0.0, le=100.0, auto=True)
+
+
+@dataclass(frozen=True)
+class FaultsSpec:
+    """Fault injection; every draw comes from the run's seed."""
+
+    drop_prob: float = _f(0.0, "probability that a frame is lost (no image that period; the last "
+                          "command holds)", ge=0.0, le=1.0)
+    latency_jitter_s: float = _f(0.0, "extra latency per command, uniform in [0, this] (s); commands "
+                                 "never overtake each other", ge=0.0, le=MAX_LATENCY_S)
+    wheel_friction_scale: float = _f(1.0, "friction of the driven wheels times this (wheel slip; "
+                                     "mujoco plant)", ge=0.001, le=100.0)
+    occlusion_box: tuple = _f((0.0, 0.0, 0.0, 0.0), "hidden image region [u0, v0, u1, v1] in "
+                              "fractions of width and height (top-left origin); empty = none",
+                              length=4, ge=0.0, le=1.0)
+    occlusion_window_s: tuple = _f((0.0, 0.0), "time window [t0, t1] of the occlusion (s)", length=2,
+                                   ge=0.0, le=MAX_DURATION_S)
+    hidden_key: int = _f(-1, "route runs: the key (index) whose view is hidden, as by a box in front "
+                         "of the camera (the key image is blanked, so it shares no corner with the "
+                         "current view; -1 = none)", ge=-1)
+
+
+@dataclass(frozen=True)
+class RouteSpec:
+    """``[route]``: repeat a taught route of key images (visual-memory navigation, ``epivs_mj.route.teach``).
+
+    Empty (no waypoints, no keys_dir): an ordinary run to the target at the origin."""
+
+    waypoints: tuple = _f((), "the taught path: [[x, z], ...] (m, the scene frame); the run teaches "
+                          "it first (``epivs-mj teach``), then repeats it", pairs=True,
+                          ge=-MAX_START_M, le=MAX_START_M)
+    keys_dir: str = _f("", "a folder written by ``epivs-mj teach`` (keys.json and the key images) to "
+                       "repeat instead of teaching; relative paths are from the working folder")
+    key_spacing_m: float = _f(1.0, "teach: a key image every this much path (m); also the law's "
+                              "belief of the distance to a key (d23_m, d12_m) with final = law",
+                              ge=0.1, le=100.0)
+    key_turn_deg: float = _f(20.0, "teach: and a key wherever the heading has turned this much since "
+                             "the last key (deg)", gt=0.0, le=180.0)
+    teach_speed_mps: float = _f(0.3, "teach: the speed the robot drives the path at (m/s)", gt=0.0,
+                                le=1.2)
+    segment_T_s: float = _f(4.0, "duration T of step 1 (eq. 18) on the way to a key (s; with "
+                            "final = law the last key takes controller.T_s)", ge=0.1)
+    axis_deg: float = _f(5.0, "a segment skips step 1 when the robot already lies within this of "
+                         "the key's optical axis, |atan(e32 / alpha)| (deg; a heading offset is the "
+                         "turn's)", ge=0.0, le=45.0)
+    step1_min_m: float = _f(0.5, "a segment skips step 1 when the teach drove less than this to "
+                            "its key (m; the keys of a turn on the spot)", ge=0.0, le=100.0)
+    turn_deg: float = _f(10.0, "a segment first turns on the spot while the key's view is turned "
+                         "more than this from the current one, |atan(shift23 / alpha)| (deg), "
+                         "down to half of it", gt=0.0, le=90.0)
+    k_heading: float = _f(1.0, "w = -k_heading atan(shift23 / alpha) (1/s): the robot turned toward "
+                          "the key's view (shift23: the horizontal shift of the current image "
+                          "against the key's with the scale removed, measures.zoom_shift)", gt=0.0,
+                          le=100.0)
+    steer: str = _f("epipole", "the approach's w: epipole, -k_heading atan(e23 / alpha) toward the "
+                    "key's position while the key is far (zoom23 < -0.04), then toward its view "
+                    "as image does; image, -k_heading atan(shift23 / alpha) toward the key's view "
+                    "all along (a lateral offset stays)", choices=("epipole", "image"))
+    approach_mps: float = _f(0.3, "the approach: the speed toward the key (m/s), slowing within "
+                             "approach_scale of it", gt=0.0, le=1.2)
+    approach_scale: float = _f(0.05, "the approach: v = approach_mps sat(-zoom23 / this) "
+                               "(zoom23: how much larger the current image looks than the "
+                               "key's, negative behind it, measures.zoom_shift)", gt=0.0, le=1.0)
+    switch_scale: float = _f(0.03, "the robot moves on to the next key without stopping once "
+                             "zoom23 > -this (about this fraction of the scene's depth before the "
+                             "key, or past it) or the two views have no parallax", gt=0.0, le=1.0)
+    stop_scale: float = _f(0.001, "the last key is reached once |zoom23| is below this ...",
+                           gt=0.0, le=1.0)
+    stop_deg: float = _f(0.2, "... and |atan(shift23 / alpha)| below this (deg), for "
+                         "controller.stop_periods periods", gt=0.0, le=45.0)
+    final: str = _f("approach", "the last key: approach (as every key, then the stop above) or law "
+                    "(the paper's whole law, steps 1 and 2 with its stop, from the segment's first "
+                    "image; it needs that image off the key's axis, e.g. after a turn)",
+                    choices=("approach", "law"))
+    start_offset_m: tuple = _f((0.0, 0.0), "the repeat starts at the taught start plus [dx, dz] (m, "
+                               "the scene frame)", length=2, ge=-MAX_START_M, le=MAX_START_M)
+    start_offset_deg: float = _f(0.0, "and with its heading turned by this (deg)", ge=-180.0,
+                                 le=180.0)
+
+    @property
+    def active(self) -> bool:
+        return bool(self.waypoints) or bool(self.keys_dir)
+
+
+@dataclass(frozen=True)
+class GoalSpec:
+    """Tolerances for ``goal_reached`` in metrics.json (reporting only; the law stops on its own)."""
+
+    position_m: float = _f(0.05, "final position error tolerance (m)", gt=0.0, le=MAX_DISTANCE_M)
+    heading_deg: float = _f(1.0, "final heading error tolerance (deg)", gt=0.0, le=180.0)
+
+
+@dataclass(frozen=True)
+class LimitsSpec:
+    """Run guards."""
+
+    max_distance_m: float = _f(30.0, "stop with 'left_workspace' beyond this distance from the "
+                               "target (m)", gt=0.0)
+    diverge_ratio: float = _f(1.5, "stop with 'diverged' once the distance to the target exceeds "
+                              "this times the start distance (0 = off; always off for a law "
+                              "that backs away by design, mariottini2007)", ge=0.0)
+    diverge_rise_m: float = _f(0.5, "stop with 'diverged' once the distance to the target has grown "
+                               "this much above the least it has been (m; 0 = off)", ge=0.0)
+
+
+@dataclass(frozen=True)
+class Scenario:
+    """A whole run: what the world is, what the robot believes, how long it runs."""
+
+    name: str = _f("scenario", "a short name")
+    description: str = _f("", "what the run shows")
+    seed: int = _f(0, "seed of every random draw (noise, faults)", ge=0)
+    duration_s: float = _f(20.0, "simulated time limit (s)", gt=0.0, le=MAX_DURATION_S)
+    sensing: str = _f("exact", "exact (eqs 3-5), points (projected points + 8-point) or rendered",
+                      choices=("exact", "points", "rendered"))
+    plant: str = _f("kinematic", "kinematic (unicycle, eq. 2) or mujoco",
+                    choices=("kinematic", "mujoco"))
+    scene: str = _f("lab", "the MuJoCo world: lab (models/p3dx/scene.xml, the target at the origin) "
+                    "or route (models/p3dx/scene_route.xml, a room for taught routes)",
+                    choices=SCENES)
+    start: StartSpec = field(default_factory=StartSpec)
+    camera: CameraSpec = field(default_factory=CameraSpec)
+    controller: ControllerSpec = field(default_factory=ControllerSpec)
+    sim: SimSpec = field(default_factory=SimSpec)
+    points: PointsSpec = field(default_factory=PointsSpec)
+    vision: VisionSpec = field(default_factory=VisionSpec)
+    faults: FaultsSpec = field(default_factory=FaultsSpec)
+    goal: GoalSpec = field(default_factory=GoalSpec)
+    limits: LimitsSpec = field(default_factory=LimitsSpec)
+    route: RouteSpec = field(default_factory=RouteSpec)
