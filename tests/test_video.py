@@ -15,7 +15,7 @@ from epivs_mj import cli
 from epivs_mj.config.scenario import load
 from epivs_mj.geometry import Camera, Pose
 from epivs_mj.laws.smc import EpipolarSMC
-from epivs_mj.outputs.video import (
+from epivs_mj.outputs.frame_layout import (
     FRAME_SIZE,
     INSET_H,
     INSET_TITLE_H,
@@ -23,20 +23,11 @@ from epivs_mj.outputs.video import (
     PANEL_H,
     PANEL_W,
     STRIP_H,
-    STRIP_PAD,
-    STRIP_TEXT_W,
-    RunVideo,
-    View,
-    draw_inset,
-    fit_view,
-    inset_map,
-    label,
-    line_height,
-    strip_lines,
-    text_width,
-    top_px,
-    wrap,
 )
+from epivs_mj.outputs.frame_text import label, line_height, text_width, wrap
+from epivs_mj.outputs.status_strip import STRIP_PAD, STRIP_TEXT_W, strip_lines
+from epivs_mj.outputs.top_view import View, draw_inset, fit_view, inset_map, top_px
+from epivs_mj.outputs.video import RunVideo
 from epivs_mj.run import loop
 from epivs_mj.sensing.reading import Reading
 
