@@ -148,7 +148,9 @@ def test_backend_error_is_named():
 def route_shot():
     """``shot(pose)``: identified corners of a rendered 640x480 onboard frame of the route room,
     (ids (N,), detected centre-relative px (N, 2), projected truth (N, 2))."""
-    from epivs_mj.vision.tracker import VisionParams, centred, detect_identified
+    from epivs_mj.vision.detection import centred
+    from epivs_mj.vision.identification import detect_identified
+    from epivs_mj.vision.params import VisionParams
     from epivs_mj.world.physics import World
     from epivs_mj.world.rendering import Renderer
 

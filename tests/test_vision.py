@@ -15,7 +15,12 @@ from epivs_mj.vision.fundamental import pair_epipoles
 from epivs_mj.world import patterns
 
 cv2 = pytest.importorskip("cv2")
-from epivs_mj.vision import tracker as vision  # noqa: E402
+from epivs_mj.vision import tracker  # noqa: E402
+from epivs_mj.vision.detection import centred  # noqa: E402
+from epivs_mj.vision.identification import detect_identified  # noqa: E402
+from epivs_mj.vision.neighbours import Tree  # noqa: E402
+from epivs_mj.vision.params import VisionParams  # noqa: E402
+from epivs_mj.vision.tracker import Tracker  # noqa: E402
 
 ROOT = Path(__file__).resolve().parents[1]
 CAM = Camera()
@@ -45,8 +50,8 @@ def observe(plant, pose: Pose) -> tuple[Pose, dict[int, np.ndarray], np.ndarray]
     """True pose, identified corners {id: centre-relative (2,)} and the image at ``pose``."""
     plant.reset(pose)
     img = plant.render()
-    det = vision.detect_identified(img)
-    return plant.pose(), {k: vision.centred(v[None], CAM.width, CAM.height)[0]
+    det = detect_identified(img)
+    return plant.pose(), {k: centred(v[None], CAM.width, CAM.height)[0]
                           for k, v in det.items()}, img
 
 
@@ -127,7 +132,7 @@ def test_e23_e32_against_target(plant):
 
 def test_tracking_keeps_corners_along_motion(plant):
     plant.reset(Pose(0.8, -2.5, math.radians(10.0)))
-    tr = vision.Tracker()
+    tr = Tracker()
     tr.start(plant.render())
     counts = []
     for k in range(30):  # 3 s at 10 Hz, driving and turning
@@ -137,7 +142,7 @@ def test_tracking_keeps_corners_along_motion(plant):
         counts.append(len(tr))
         p = plant.pose()
         uv, _ = CAM.project(p, patterns.pattern_corners()[tr.ids])
-        err = np.linalg.norm(vision.centred(tr.pts, CAM.width, CAM.height) - uv, axis=1)
+        err = np.linalg.norm(centred(tr.pts, CAM.width, CAM.height) - uv, axis=1)
         # ~0.3 px: the rendered frame and plant.pose() differ by about one physics step of
         # rotation while turning (reported); a few slipped tracks (one square off) remain.
         assert np.mean(err <= 1.0) > 0.97
@@ -200,12 +205,18 @@ def test_tracker_keeps_its_tracks_when_detection_finds_nothing(plant, monkeypatc
     """Re-detection that finds no corner (glare, blur) never raises and drops no good track."""
     plant.reset(Pose(0.8, -2.5, math.radians(10.0)))
     img = plant.render()
-    tr = vision.Tracker(vision.VisionParams(redetect_every=1))
+    tr = Tracker(VisionParams(redetect_every=1))
     tr.start(img)
     before = set(tr.ids.tolist())
-    monkeypatch.setattr(vision, "detect_corners", lambda g, prm=None: np.empty((0, 2), np.float32))
+
+    def nothing(g, prm=None):
+        return np.empty((0, 2), np.float32)
+
+    # both detections the Tracker calls (start: detect_corners; re-detection: detect_raw)
+    monkeypatch.setattr(tracker, "detect_corners", nothing)
+    monkeypatch.setattr(tracker, "detect_raw", nothing)
     tr.update(img)
-    # every track stays (a corner identified at whole pixels, not when refined, may join)
+    # every track stays
     assert before <= set(tr.ids.tolist()) and len(before) > 200
 
 
@@ -215,21 +226,21 @@ def test_backward_pass_only_on_tracks_that_fail_verification(plant, monkeypatch)
     verification, are dropped, and come back under their own ids in the next frame."""
     plant.reset(Pose(0.8, -2.5, math.radians(10.0)))
     img = plant.render()
-    tr = vision.Tracker(vision.VisionParams(redetect_every=1))
+    tr = Tracker(VisionParams(redetect_every=1))
     tr.start(img)
     truth = tr.positions()
     a, b = 0, len(tr) // 2
     swapped = [int(tr.ids[a]), int(tr.ids[b])]
     tr.ids[[a, b]] = tr.ids[[b, a]]
     backward = []
-    lk = vision.Tracker._lk
+    lk = Tracker._lk
 
     def counted(self, g, p0, back=False, guess=None):
         if back:
             backward.append(len(p0))
         return lk(self, g, p0, back, guess)
 
-    monkeypatch.setattr(vision.Tracker, "_lk", counted)
+    monkeypatch.setattr(Tracker, "_lk", counted)
     tr.update(img)
     assert 2 <= sum(backward) < 0.1 * len(tr)
     assert not set(swapped) & set(tr.ids.tolist())
@@ -245,16 +256,16 @@ def test_redetection_every_third_frame_and_at_once_after_a_loss(plant, monkeypat
     come back."""
     plant.reset(Pose(0.8, -2.5, math.radians(10.0)))
     img = plant.render()
-    tr = vision.Tracker()
+    tr = Tracker()
     tr.start(img)
     checks = []
-    check = vision.Tracker._check
+    check = Tracker._check
 
     def counted(self, *args, **kwargs):
         checks.append(self._frame)
         return check(self, *args, **kwargs)
 
-    monkeypatch.setattr(vision.Tracker, "_check", counted)
+    monkeypatch.setattr(Tracker, "_check", counted)
     for _ in range(4):
         tr.update(img)
     assert checks == [3]
@@ -270,7 +281,7 @@ def test_tree_answers_as_a_brute_force_search():
     p = rng.uniform(0, 640, (300, 2))
     p[10] = p[11] + 0.5  # two points on one corner
     q = rng.uniform(0, 640, (50, 2))
-    tree = vision.Tree(p)
+    tree = Tree(p)
     d_all = np.linalg.norm(q[:, None] - p[None], axis=2)
     d, j = tree.query(q, k=3)
     assert np.allclose(d, np.sort(d_all, axis=1)[:, :3]) and (j == np.argsort(d_all, axis=1)[:, :3]).all()
@@ -294,8 +305,8 @@ def test_the_forward_lk_criteria_are_the_scenarios_and_the_backward_pass_keeps_i
                                   "lab_direct.toml", ["vision.lk_iterations=7", "vision.lk_eps_px=0.2",
                                                       "vision.lk_predict=false"]))
     assert (prm.lk_iterations, prm.lk_eps_px, prm.lk_predict) == (7, 0.2, False)
-    assert vision.VisionParams().lk_predict
-    assert (vision.VisionParams().lk_iterations, vision.VisionParams().lk_eps_px) == (30, 0.01)
+    assert VisionParams().lk_predict
+    assert (VisionParams().lk_iterations, VisionParams().lk_eps_px) == (30, 0.01)
     seen = []
     lk = cv2.calcOpticalFlowPyrLK
 
@@ -305,7 +316,7 @@ def test_the_forward_lk_criteria_are_the_scenarios_and_the_backward_pass_keeps_i
 
     monkeypatch.setattr(cv2, "calcOpticalFlowPyrLK", spy)
     plant.reset(Pose(0.8, -2.5, math.radians(10.0)))
-    tr = vision.Tracker(prm)
+    tr = Tracker(prm)
     tr.start(plant.render())
     tr._lk(tr._gray, tr.pts)
     tr._lk(tr._gray, tr.pts, back=True)
@@ -321,7 +332,7 @@ def test_a_fast_turn_is_followed_from_each_tracks_last_displacement(plant):
     runs = {}
     for predict in (True, False):
         plant.reset(Pose(0.8, -2.5, math.radians(10.0)))
-        tr = vision.Tracker(vision.VisionParams(lk_predict=predict))
+        tr = Tracker(VisionParams(lk_predict=predict))
         tr.start(plant.render())
         on_corner = []
         for _ in range(6):
@@ -331,7 +342,7 @@ def test_a_fast_turn_is_followed_from_each_tracks_last_displacement(plant):
             tr.update(plant.render())
             p = plant.pose()
             uv, _ = CAM.project(p, patterns.pattern_corners()[tr.ids])
-            err = np.linalg.norm(vision.centred(tr.pts, CAM.width, CAM.height) - uv, axis=1)
+            err = np.linalg.norm(centred(tr.pts, CAM.width, CAM.height) - uv, axis=1)
             on_corner.append(np.mean(err <= 1.0))
         runs[predict] = tr, min(on_corner), p.phi - phi
     (pred, pred_ok, dphi), (plain, plain_ok, _) = runs[True], runs[False]
@@ -339,7 +350,7 @@ def test_a_fast_turn_is_followed_from_each_tracks_last_displacement(plant):
           f"{pred_ok:.3f}, {plain_ok:.3f}")
     assert pred.dropped_id < 0.5 * plain.dropped_id
     assert pred_ok >= 0.99 and len(pred) >= 500
-    near = np.linalg.norm(vision.centred(pred.pts, CAM.width, CAM.height), axis=1) < 100.0
+    near = np.linalg.norm(centred(pred.pts, CAM.width, CAM.height), axis=1) < 100.0
     assert np.median(pred.flow[near, 0]) == pytest.approx(CAM.alpha * dphi, abs=1.5)
 
 

@@ -25,7 +25,7 @@ import numpy as np  # noqa: E402
 
 from epivs_mj.config import shipped  # noqa: E402
 from epivs_mj.geometry import Camera, Pose  # noqa: E402
-from epivs_mj.world.patterns import CAMERA_HEIGHT  # noqa: E402
+from epivs_mj.world.boards import CAMERA_HEIGHT  # noqa: E402
 from epivs_mj.world.plant import AXLE_TRACK, WHEEL_RADIUS  # noqa: E402
 
 __all__ = ["CAMERA_HEIGHT", "World", "models_dir", "scene_path", "paper_to_mujoco",
