@@ -83,12 +83,9 @@ def _run(scn: Scenario, out: Path, args: argparse.Namespace) -> tuple[dict, int 
 def _scenario(args: argparse.Namespace) -> Scenario:
     """The scenario ``args.scenario`` names (a file or a shipped name), ``--set`` applied and
     checked runnable."""
-    from epivs_mj.config.scenario import check_runnable, load
+    from epivs_mj.api import load
 
-    path = shipped.resolve(args.scenario)
-    scn = load(path, args.set)
-    check_runnable(scn, path.name)
-    return scn
+    return load(args.scenario, args.set or ())
 
 
 def cmd_run(args: argparse.Namespace) -> int:

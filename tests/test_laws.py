@@ -21,7 +21,7 @@ from epivs_mj.run.loop import run
 from epivs_mj.run.stats import Stats as _Stats
 from epivs_mj.sensing.exact import ExactSensing
 from epivs_mj.sensing.points import paper_points
-from epivs_mj.sensing.reading import Reading
+from epivs_mj.sensing.reading import Problem, Reading
 from epivs_mj.vision.measures import pnp_pose, scale_error
 from epivs_mj.world.patterns import pattern_corners
 from epivs_mj.world.plant import KinematicPlant
@@ -249,7 +249,7 @@ def test_travel_counts_forward_and_backward_chords():
     r = Reading(n23=40)
     for n in (40, 12, 30):
         s.matched(r._replace(n23=n))
-    s.matched(Reading(problem="frame dropped"))
+    s.matched(Reading(problem="frame dropped", kind=Problem.DROPPED))
     assert s.min_matches == 12
 
 
@@ -286,3 +286,27 @@ def test_docs_list_the_law_keys():
     for key in ("controller.law", "controller.becerra2008.stop_px", "controller.mariottini2007.rho",
                 "controller.pbvs.gamma"):
         assert f"`{key}`" in doc
+
+
+def test_every_law_says_how_it_stops_and_the_loop_names_none():
+    """A law gives its stop message and whether it backs away; the loop's module names no law."""
+    from conftest import ROOT
+
+    for name in LAWS:
+        law = laws.make_law(load(SCENARIOS / "paper" / "fig5_case1_direct.toml",
+                                 [f"controller.law='{name}'"]))
+        assert isinstance(law, laws.Law) and law.stop_message and not law.reached
+        assert law.retreats == (name == "mariottini2007")
+    assert laws.make_law(load(SCENARIOS / "paper" / "fig5_case1_direct.toml")).stop_message == \
+        "|e12 - e13| below controller.stop_px"
+    loop_src = (ROOT / "epivs_mj" / "run" / "loop.py").read_text()
+    assert [n for n in LAWS if n in loop_src] == []
+
+
+def test_a_halt_and_a_stop_stand_still():
+    from epivs_mj.laws.command import Command
+
+    h = Command.halt(2, "turn")
+    assert (h.v, h.w, h.v_raw, h.w_raw, h.step, h.mode, h.stop) == (0.0, 0.0, 0.0, 0.0, 2, "turn", False)
+    s = Command.stopped(3, math.nan, math.nan)
+    assert s.stop and s.mode == "stop" and s.step == 3 and math.isnan(s.e23_ref) and s.v == s.w == 0.0

@@ -66,3 +66,15 @@ def test_the_profile_sets_the_defaults_and_explicit_keys_win():
     assert (robust.threshold_rad, robust.distances, robust.governor) == ("auto", "triangle", True)
     with pytest.raises(scenario.ScenarioError, match="controller.profile"):
         scenario.from_dict({"controller": {"profile": "fast"}})
+
+
+def test_every_stop_reason_is_listed_and_documented():
+    """The run's stop reasons: every sensing failure kind among them, each one in the docs."""
+    from conftest import ROOT
+
+    from epivs_mj.run.loop import STOP_REASONS
+    from epivs_mj.sensing.reading import Failure
+
+    assert {f.value for f in Failure} <= set(STOP_REASONS)
+    doc = (ROOT / "docs" / "scenarios.md").read_text().split("## Stop reasons")[1].split("##")[0]
+    assert [r for r in STOP_REASONS if f"`{r}`" not in doc] == []

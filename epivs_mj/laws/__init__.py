@@ -1,18 +1,21 @@
 """Control laws behind one interface: the paper's SMC and the baselines it is compared with.
 
-A law is pure and stateful, and knows nothing of MuJoCo or images:
+A law is pure and stateful, and knows nothing of MuJoCo or images (``laws.law.Law``):
 
 * ``needs``: what it asks of the sensing besides the epipoles (``measures.Needs``: the measured
-  pose, the I2-I3 feature scale error); the loop hands it to the sensing before the start;
+  pose, the I2-I3 feature scale error); the loop hands it to the sensing each period;
 * ``retreats``: true for a law that backs away from the target by design (mariottini2007), for
   which the loop's divergence guard (``limits.diverge_*``) is off; ``left_workspace`` still holds;
+* ``stop_message``: what metrics.json says when its stop holds;
 * ``reset(e13, e31, first)``: a new run, with the constant I1-I3 epipoles and the first reading;
-* ``law(t, reading) -> Command``: one control period (``controller.Command``: v, w, their values
+* ``law(t, reading) -> Command``: one control period (``laws.command.Command``: v, w, their values
   before saturation, step, mode, references, stop, store_aligned).
+
+A route is a law over keys (``laws.route.RouteLaw``, driven by ``route.course``).
 
 ``controller.law`` picks one (``make_law``), each in a module of its own:
 
-* ``becerra2011``: this paper (Becerra, López-Nicolás, Sagüés, T-RO 2011), ``controller.EpipolarSMC``;
+* ``becerra2011``: this paper (Becerra, López-Nicolás, Sagüés, T-RO 2011), ``laws.smc.EpipolarSMC``;
 * ``becerra2008``: the two-view SMC of ref. [20] (Becerra, Sagüés, IROS 2008): alignment only;
 * ``mariottini2007``: ref. [7] (Mariottini, Oriolo, Prattichizzo, T-RO 2007): rotation, epipole
   zeroing by input-output linearization, feature-based depth step without rotation;
@@ -26,30 +29,17 @@ those) and ``stop = True`` once its own stop condition holds.
 from __future__ import annotations
 
 import importlib
-from typing import TYPE_CHECKING, Protocol
+from typing import TYPE_CHECKING
 
-from epivs_mj.config.scenario import LAWS
+from epivs_mj.config.laws import LAWS
 from epivs_mj.laws.command import Command
+from epivs_mj.laws.law import Law
 from epivs_mj.vision.measures import Needs
 
 if TYPE_CHECKING:
     from epivs_mj.config.scenario import Scenario
-    from epivs_mj.sensing.reading import Reading
 
 __all__ = ["LAWS", "Command", "Law", "Needs", "make_law", "needs_of"]
-
-
-class Law(Protocol):
-    """A control law: ``reset`` once, then one call per control period."""
-
-    needs: Needs
-    retreats: bool = False
-
-    def reset(self, e13: float, e31: float, first: Reading) -> None:
-        """Start a run: constant epipoles e13, e31 (I1-I3) and the first reading (at C1)."""
-
-    def __call__(self, t: float, reading: Reading) -> Command:
-        """The command for the period starting at time ``t`` (s)."""
 
 
 def _module(name: str):

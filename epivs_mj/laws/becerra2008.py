@@ -27,14 +27,17 @@ from epivs_mj.config.gains import Gains
 from epivs_mj.config.scenario import Scenario
 from epivs_mj.laws.becerra2011 import measured
 from epivs_mj.laws.command import Command
+from epivs_mj.laws.law import Law
 from epivs_mj.laws.smc import EpipolarSMC
 from epivs_mj.sensing.reading import Reading
 from epivs_mj.vision.measures import EPIPOLES_ONLY, Needs
 
 
-class Becerra2008:
+class Becerra2008(Law):
     """Alignment with the target by the two-view SMC, eqs. (12)-(18) (``EpipolarSMC.align``, the
     paper's step 1); no depth correction."""
+
+    stop_message = "the stop condition of controller.law = becerra2008 holds"
 
     needs: Needs = EPIPOLES_ONLY
 
@@ -50,10 +53,10 @@ class Becerra2008:
     def __call__(self, t: float, r: Reading) -> Command:
         end = t >= self.smc.g.T + self.settle_s - 1e-9
         if not (math.isfinite(r.e23) and math.isfinite(r.e32)):
-            return Command(0.0, 0.0, 0.0, 0.0, 1, "stop", 0.0, 0.0, stop=True) if end else self.smc.hold()
+            return Command.stopped(1) if end else self.smc.hold()
         aligned = abs(r.e23) < self.stop_px and abs(r.e32) < self.stop_px
         if t >= self.smc.g.T and (aligned or end):
-            return Command(0.0, 0.0, 0.0, 0.0, 1, "stop", 0.0, 0.0, stop=True)
+            return Command.stopped(1)
         return self.smc.align(t, measured(r))
 
 

@@ -10,6 +10,7 @@ from __future__ import annotations
 
 from epivs_mj.config.scenario import Scenario
 from epivs_mj.laws.command import Command
+from epivs_mj.laws.law import Law
 from epivs_mj.laws.smc import EpipolarSMC, Measured
 from epivs_mj.sensing.reading import Reading
 from epivs_mj.vision.measures import EPIPOLES_ONLY, Needs
@@ -23,8 +24,10 @@ def measured(r: Reading) -> Measured:
     return Measured(r.e23, r.e32, r.e12, r.e21, r.e22ar, r.no_parallax23, r.zoom23)
 
 
-class Becerra2011:
-    """``controller.EpipolarSMC`` behind the ``laws.Law`` interface."""
+class Becerra2011(Law):
+    """``laws.smc.EpipolarSMC`` behind the ``laws.Law`` interface."""
+
+    stop_message = "|e12 - e13| below controller.stop_px"
 
     def __init__(self, smc: EpipolarSMC):
         self.smc = smc

@@ -24,6 +24,16 @@ class Command(NamedTuple):
     stop: bool = False
     store_aligned: bool = False
 
+    @classmethod
+    def halt(cls, step: int, mode: str, e23_ref: float = 0.0, e32_ref: float = 0.0) -> Command:
+        """Stand still (v = w = 0, before saturation too) in ``mode`` of ``step``: a hold, a wait."""
+        return cls(0.0, 0.0, 0.0, 0.0, step, mode, e23_ref, e32_ref)
+
+    @classmethod
+    def stopped(cls, step: int, e23_ref: float = 0.0, e32_ref: float = 0.0) -> Command:
+        """The law's stop: standing still in mode ``stop`` of ``step``, with ``stop`` set."""
+        return cls(0.0, 0.0, 0.0, 0.0, step, "stop", e23_ref, e32_ref, stop=True)
+
 
 def saturate_wheels(v: float, w: float, v_max: float, w_max: float) -> tuple[float, float]:
     """w clipped to +-w_max, then v to what a differential drive's wheels have left:

@@ -34,6 +34,7 @@ import math
 from epivs_mj.config.scenario import Mariottini2007Spec, Scenario
 from epivs_mj.geometry import alpha_x
 from epivs_mj.laws.command import Command, saturate
+from epivs_mj.laws.law import Law
 from epivs_mj.sensing.reading import Reading
 from epivs_mj.vision.measures import Needs
 
@@ -48,8 +49,10 @@ def inverse_jacobian_command(e23: float, e32: float, ue23: float, ue32: float, a
     return v, w
 
 
-class Mariottini2007:
+class Mariottini2007(Law):
     """Rotation, epipole zeroing, feature-based translation (ref. [7])."""
+
+    stop_message = "the stop condition of controller.law = mariottini2007 holds"
 
     needs: Needs = Needs(scale=True)
     retreats = True  # step 2 backs away from the target while it corrects the lateral error
@@ -62,7 +65,7 @@ class Mariottini2007:
         self.step = 1
         self._t2 = 0.0  # start of step 2
         self._e0 = (0.0, 0.0)  # e23, e32 at the start of step 2
-        self._last = Command(0.0, 0.0, 0.0, 0.0, 1, "hold", math.nan, math.nan)
+        self._last = Command.halt(1, "hold", math.nan, math.nan)
 
     def reset(self, e13: float, e31: float, first: Reading) -> None:
         del e13, e31
@@ -70,7 +73,7 @@ class Mariottini2007:
             if not math.isfinite(val):
                 raise ValueError(f"initial epipole {name} is not finite ({val})")
         self.step = 1
-        self._last = Command(0.0, 0.0, 0.0, 0.0, 1, "hold", math.nan, math.nan)
+        self._last = Command.halt(1, "hold", math.nan, math.nan)
 
     def _hold(self) -> Command:
         return self._last._replace(mode="hold")
@@ -104,7 +107,7 @@ class Mariottini2007:
         if not math.isfinite(r.scale23):
             return self._hold()
         if abs(r.scale23) < p.stop_scale:
-            return Command(0.0, 0.0, 0.0, 0.0, 3, "stop", math.nan, math.nan, stop=True)
+            return Command.stopped(3, math.nan, math.nan)
         return self._out(-p.k_t * r.scale23, 0.0, "translate")
 
 

@@ -31,6 +31,7 @@ from typing import NamedTuple
 from epivs_mj.config.scenario import Scenario
 from epivs_mj.geometry import Pose, alpha_x, wrap_angle
 from epivs_mj.laws.command import Command, saturate
+from epivs_mj.laws.law import Law
 from epivs_mj.sensing.reading import Reading
 from epivs_mj.vision.measures import Needs
 
@@ -58,8 +59,10 @@ def regulator(q: Polar, gamma: float, k: float, h: float) -> tuple[float, float]
     return v, w
 
 
-class Pbvs:
+class Pbvs(Law):
     """Measured pose -> Aicardi et al. (1995) -> (v, w)."""
+
+    stop_message = "the stop condition of controller.law = pbvs holds"
 
     def __init__(self, alpha_e: float, gamma: float, k: float, h: float, stop_m: float,
                  stop_deg: float, v_max: float, w_max: float):
@@ -67,14 +70,14 @@ class Pbvs:
         self.gamma, self.k, self.h = gamma, k, h
         self.stop_m, self.stop_rad = stop_m, math.radians(stop_deg)
         self.v_max, self.w_max = v_max, w_max
-        self._last = Command(0.0, 0.0, 0.0, 0.0, 1, "hold", math.nan, math.nan)
+        self._last = Command.halt(1, "hold", math.nan, math.nan)
 
     def reset(self, e13: float, e31: float, first: Reading) -> None:
         """Nothing to keep from the epipoles; the first pose must have been measured."""
         del e13, e31
         if not all(map(math.isfinite, (first.pose_x, first.pose_z, first.pose_phi))):
             raise ValueError("pbvs: the sensing measured no pose at the start")
-        self._last = Command(0.0, 0.0, 0.0, 0.0, 1, "hold", math.nan, math.nan)
+        self._last = Command.halt(1, "hold", math.nan, math.nan)
 
     def __call__(self, t: float, r: Reading) -> Command:
         p = Pose(r.pose_x, r.pose_z, r.pose_phi)
@@ -82,7 +85,7 @@ class Pbvs:
             return self._last._replace(mode="hold")
         q = polar(p)
         if q.e < self.stop_m and abs(wrap_angle(p.phi)) < self.stop_rad:
-            return Command(0.0, 0.0, 0.0, 0.0, 1, "stop", math.nan, math.nan, stop=True)
+            return Command.stopped(1, math.nan, math.nan)
         v, w = regulator(q, self.gamma, self.k, self.h)
         vs, ws = saturate(v, w, self.v_max, self.w_max)
         self._last = Command(vs, ws, v, w, 1, "polar", math.nan, math.nan)

@@ -39,7 +39,9 @@ from dataclasses import replace
 from epivs_mj.config.gains import Gains
 from epivs_mj.laws.becerra2011 import measured
 from epivs_mj.laws.command import Command
-from epivs_mj.laws.smc import D_MIN, EpipolarSMC
+from epivs_mj.laws.distances import D_MIN
+from epivs_mj.laws.law import Law
+from epivs_mj.laws.smc import EpipolarSMC
 from epivs_mj.sensing.reading import Reading
 from epivs_mj.vision.measures import Needs
 
@@ -52,16 +54,16 @@ NEAR_ZOOM = 0.04
 AT_KEY_DEG = 1.0
 
 
-class RouteLaw:
+class RouteLaw(Law):
     """The route's rule, key by key (the module's docstring); ``begin`` each segment, then one
     call per period. ``reached`` turns true in the period a key but the last is reached (the last
     key's arrival is the command's ``stop``)."""
 
     needs = Needs(scale=True)
-    retreats = False
 
-    def __init__(self, gains: Gains, spec):
+    def __init__(self, gains: Gains, spec, n_keys: int = 1):
         self.spec = spec
+        self.stop_message = f"the last of {n_keys} keys reached"
         self.gains = replace(gains, d23_m=spec.key_spacing_m, d12_m=spec.key_spacing_m)
         self.seg_gains = replace(self.gains, T_s=spec.segment_T_s)
         self.smc = EpipolarSMC(self.seg_gains)
@@ -70,7 +72,7 @@ class RouteLaw:
         self.reached = False
         self._t0 = 0.0
         self._still = 0
-        self._cmd = Command(0.0, 0.0, 0.0, 0.0, 2, "hold", 0.0, 0.0)
+        self._cmd = Command.halt(2, "hold")
 
     def begin(self, t: float, e13: float, e31: float, first: Reading, last: bool,
               odometry_m: float = math.nan) -> None:
@@ -148,7 +150,7 @@ class RouteLaw:
                 return self._cmd
             if not self.last:
                 self.reached = True
-                self._cmd = Command(0.0, 0.0, 0.0, 0.0, 2, "turn", 0.0, 0.0)
+                self._cmd = Command.halt(2, "turn")
                 return self._cmd
             self.phase = "approach"
         if (self.phase == "approach" and sp.steer == "epipole" and math.isfinite(r.e23)
@@ -158,7 +160,7 @@ class RouteLaw:
             done = abs(r.zoom23) < sp.stop_scale and abs(angle) < sp.stop_deg
             self._still = self._still + 1 if done else 0
             if self._still >= g.stop_periods:
-                return Command(0.0, 0.0, 0.0, 0.0, 2, "stop", 0.0, 0.0, stop=True)
+                return Command.stopped(2)
         elif self.phase == "approach" and r.zoom23 > -sp.switch_scale:
             if abs(angle) <= AT_KEY_DEG:
                 self.reached = True

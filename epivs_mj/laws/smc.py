@@ -38,7 +38,17 @@ from typing import NamedTuple
 
 from epivs_mj.config.gains import Gains
 from epivs_mj.config.schema import AUTO
+from epivs_mj.laws.arrival import NOISE_WINDOW, reached
 from epivs_mj.laws.command import Command, saturate, saturate_wheels
+from epivs_mj.laws.distances import (
+    D_MIN,
+    PATH_RATIO,
+    path_scale,
+    scene_depth,
+    triangle_ratios,
+    zoom_depth,
+)
+from epivs_mj.laws.references import e23_reference_start, references, sat_sign
 
 
 class AlignedStartError(ValueError):
@@ -58,136 +68,6 @@ class Measured(NamedTuple):
     #: Zoom of I2 against I3 (``measures.zoom_shift``; NaN unless the law asked for it,
     #: ``EpipolarSMC.wants_zoom``).
     zoom23: float = math.nan
-
-
-def sat_sign(x: float, width: float) -> float:
-    """sign(x), or the saturation x / width clipped to [-1, 1] when ``width`` > 0."""
-    if width > 0.0:
-        return max(-1.0, min(1.0, x / width))
-    return 1.0 if x > 0.0 else (-1.0 if x < 0.0 else 0.0)
-
-
-def references(t: float, e23_start: float, e32_0: float, T: float) -> tuple[float, float, float, float]:
-    """Desired epipoles of eq. (18) and their time derivatives: (e23d, e32d, de23d, de32d).
-
-    ``e23_start`` is sigma e23(0) of (18) (or the escape value, see ``e23_reference_start``).
-    """
-    if t >= T:
-        return 0.0, 0.0, 0.0, 0.0
-    c = 0.5 * (1.0 + math.cos(math.pi * t / T))
-    dc = -0.5 * math.pi / T * math.sin(math.pi * t / T)
-    return e23_start * c, e32_0 * c, e23_start * dc, e32_0 * dc
-
-
-def e23_reference_start(e23_0: float, e32_0: float, alpha_e: float, T_h: float,
-                        escape_band: float, escape_ratio: float = 0.0) -> float:
-    """Initial value of the e23 reference.
-
-    The paper's (18) starts at sigma e23(0) with sigma = -sign(e23(0) e32(0)), i.e. at
-    -sign(e32(0)) |e23(0)|: on the side opposite to e32 (direct motion, Fig. 4a). Near the
-    singularity (|e23(0)| small) that reference never leaves the |phi2 - psi2| < T_h band, where the
-    robot can only move along the line to the target and the lateral error is never corrected; so
-    the magnitude is raised to at least alpha_e tan(escape_band T_h), and to ``escape_ratio`` |e32(0)|:
-    under (18) the depth shrinks as c(t)^(psi2 / (phi2 - psi2)), so a small initial phi2 - psi2
-    against psi2 brings the robot to the target long before T, where the epipoles are 0/0.
-    escape_band = escape_ratio = 0 gives (18) as printed.
-    """
-    side = -1.0 if e32_0 > 0.0 else 1.0
-    floor = max(alpha_e * math.tan(min(escape_band * T_h, 1.2)), escape_ratio * abs(e32_0))
-    return side * max(abs(e23_0), floor)
-
-
-def triangle_ratios(e13: float, e31: float, e12: float, e32: float, alpha: float,
-                    min_sin: float = 0.02) -> tuple[float, float] | None:
-    """(d23 / d13, d12 / d13) from the triangle C1 C2 C3 seen in the epipoles (law of sines).
-
-    Interior angles: at C3 between the rays to C1 and C2, A3 = |atan(e31/a) - atan(e32/a)|; at C1
-    between C3 and C2, A1 = |atan(e13/a) - atan(e12/a)|; A2 = pi - A1 - A3. Then
-    d23 = d13 sin(A1) / sin(A2) and d12 = d13 sin(A3) / sin(A2). None when the triangle is nearly
-    collinear (sin A2 < ``min_sin``, e.g. at the start) or an epipole is missing.
-    """
-    if not all(math.isfinite(e) for e in (e13, e31, e12, e32)):
-        return None
-    a3 = abs(math.atan(e31 / alpha) - math.atan(e32 / alpha))
-    a1 = abs(math.atan(e13 / alpha) - math.atan(e12 / alpha))
-    s2 = math.sin(a1 + a3)  # sin(A2) = sin(pi - A1 - A3)
-    if s2 < min_sin:
-        return None
-    return math.sin(a1) / s2, math.sin(a3) / s2
-
-
-#: distance_scale = path: the triangle's |C1 C2| / |C1 C3| at which the path is read (the robot
-#: has covered a fifth of the way: the ratio's error is a small fraction of it), and how far above
-#: d23_m the path's distance must be to replace it.
-PATH_RATIO = 0.2
-PATH_MARGIN = 1.25
-
-
-def path_scale(path_m: float, r12: float, d13_m: float) -> float:
-    """The believed |C1 C3| (m) after ``distance_scale = "path"``: the commanded path over the
-    triangle's ratio r12 = |C1 C2| / |C1 C3| (the path is at least the chord |C1 C2|, so this errs
-    long), when that exceeds ``PATH_MARGIN`` times the belief ``d13_m``; else the belief.
-
-    Only raised, never lowered: a believed distance longer than the true one (up to the 4x of a
-    1.2 m start under the 5 m default) is what the lab's studies measured converging; a shorter
-    one slows each gain of the law by d13_m / d, and lets the references of (18) run ahead of the
-    robot (far starts of the paper's region took up to 61 s with T = 16 s)."""
-    est = path_m / r12 if r12 > 0.0 else 0.0
-    return est if est > PATH_MARGIN * d13_m else d13_m
-
-
-#: depth_cue = zoom: the least step-2 motion (m) over which the zoom measures the scene's depth.
-ZOOM_MOTION_M = 0.1
-#: ... and the range (m) that depth is taken in (beyond it the belief ``zoom_depth_m``).
-ZOOM_DEPTH_RANGE = (0.2, 100.0)
-
-
-def zoom_depth(zoom: float, scene_m: float) -> float:
-    """How far in front of the target's depth the camera is (m, along the target's axis) for a
-    zoom of I2 against I3 (``measures.zoom_shift``) over a scene ``scene_m`` deep: a plane at depth
-    Z seen from delta in front scales by Z / (Z - delta), so zoom = delta / (Z - delta) and
-    delta = Z zoom / (1 + zoom)."""
-    return scene_m * zoom / (1.0 + zoom)
-
-
-def scene_depth(zoom0: float, zoom1: float, moved_m: float, belief_m: float) -> float:
-    """The scene's depth Z (m) in the target's view from two zooms and the motion between them
-    (``zoom_depth`` inverted: moved = Z (q1 - q0), q = zoom / (1 + zoom)); ``belief_m`` when the
-    motion is below ``ZOOM_MOTION_M`` or the result is outside ``ZOOM_DEPTH_RANGE``."""
-    dq = zoom1 / (1.0 + zoom1) - zoom0 / (1.0 + zoom0)
-    if abs(moved_m) < ZOOM_MOTION_M or dq == 0.0 or not math.isfinite(dq):
-        return belief_m
-    z = moved_m / dq
-    return z if ZOOM_DEPTH_RANGE[0] <= z <= ZOOM_DEPTH_RANGE[1] else belief_m
-
-
-#: Smallest believed distance of the triangle scaling (m).
-D_MIN = 0.05
-#: Periods of step 2 over which the noise of xi12, xi21 is estimated for the auto stop.
-NOISE_WINDOW = 8
-
-
-def reached(x: float, xs: deque, tol: float, cap: float) -> bool:
-    """A stop condition under noise: the mean of the window ``xs`` within
-    min(max(tol, 2 sigma / sqrt(n)), cap) and the current ``x`` within min(max(tol, 3 sigma), cap),
-    sigma the ``noise_floor`` of the window."""
-    sigma = noise_floor(xs)
-    mean = sum(xs) / len(xs)
-    return (abs(mean) < min(max(tol, 2.0 * sigma / math.sqrt(len(xs))), cap)
-            and abs(x) < min(max(tol, 3.0 * sigma), cap))
-
-
-def noise_floor(xs: deque) -> float:
-    """Robust std of the noise on a slowly varying signal (px): 1.4826 MAD of its second
-    differences / sqrt(6) (a second difference of white noise has variance 6 sigma^2); 0 for fewer
-    than four samples."""
-    if len(xs) < 4:
-        return 0.0
-    v = list(xs)
-    d2 = sorted(abs(v[i + 1] - 2.0 * v[i] + v[i - 1]) for i in range(1, len(v) - 1))
-    n = len(d2)
-    med = d2[n // 2] if n % 2 else 0.5 * (d2[n // 2 - 1] + d2[n // 2])
-    return 1.4826 * med / math.sqrt(6.0)
 
 
 class EpipolarSMC:
@@ -234,7 +114,7 @@ class EpipolarSMC:
         self._at_goal = 0  # consecutive periods of step 2 with the stop condition met
         self._xi12s: deque[float] = deque(maxlen=NOISE_WINDOW)
         self._xi21s: deque[float] = deque(maxlen=NOISE_WINDOW)
-        self._last = Command(0.0, 0.0, 0.0, 0.0, 1, "hold", 0.0, 0.0)
+        self._last = Command.halt(1, "hold")
         self._t_now = self._t_cmd = 0.0  # the time of this period and of the last command
         self._d_last = (g.d23_m, g.d12_m)
         self._path = 0.0  # the commanded path so far (m): the integral of |v| over the periods
@@ -270,7 +150,7 @@ class EpipolarSMC:
             v, w, mode = self._step2(t, m)
             e23d = e32d = 0.0
             if mode == "stop":
-                return Command(0.0, 0.0, 0.0, 0.0, 2, "stop", 0.0, 0.0, stop=True)
+                return Command.stopped(2)
         return self._saturated(v, w, mode, e23d, e32d)
 
     def align(self, t: float, m: Measured) -> Command:

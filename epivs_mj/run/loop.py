@@ -2,18 +2,20 @@
 
 One control period: measure the epipoles from the current image, compute (v, w), queue it to take
 effect ``latency_s`` later, advance the plant a whole number of timesteps. Every period is one row
-of ``log.csv``; a last row holds the final state. The run ends with a named ``stop_reason``:
-``converged`` (the law's stop condition |e12 - e13| < stop_px), ``timeout``, ``aligned_start``,
-``too_few_features``, ``degenerate_geometry``, ``invalid_epipole``, ``left_workspace``,
+of ``log.csv``; a last row holds the final state. The run ends with one of ``STOP_REASONS``:
+``converged`` (the law's stop condition), ``timeout``, ``aligned_start``, ``too_few_features``,
+``lost_features``, ``degenerate_geometry``, ``invalid_epipole``, ``left_workspace``,
 ``physics_warning``, ``diverged`` (moving away from the target, ``limits.diverge_*``),
 ``interrupted``, ``error``, ``lost_key`` and ``teach_failed`` (route runs), or
 ``stopped_short`` (the law's stop condition met while the current image is still far from the
 target image, see ``controller.stop_image_px``).
 
-A scenario with a ``[route]`` repeats a taught route key by key (``epivs_mj.route.teach``): the target
-of each period is the current key (the guards measure from it), log.csv gains a ``key`` column,
-``converged`` means the last key's stop, and a key that cannot be matched ends the run with
-``lost_key``.
+The loop drives a course (``epivs_mj.route.course``): its targets in order under its law. The
+target of each period is the course's current one (the guards measure from it); the law says when
+it is reached (a route's keys, one after another without stopping), how it stops and with what
+message, whether it backs away by design, and what it needs of the sensing. The loop knows no law,
+route or sensing by name: a period's problem is a ``sensing.reading.Problem``, a failure a
+``Failure``.
 """
 
 from __future__ import annotations
@@ -28,23 +30,28 @@ from typing import TYPE_CHECKING
 import numpy as np
 
 from epivs_mj.config.keys import RouteError
-from epivs_mj.config.scenario import Scenario, dumps, gains_of
+from epivs_mj.config.scenario import Scenario, dumps
 from epivs_mj.geometry import Pose
-from epivs_mj.laws import make_law, needs_of
-from epivs_mj.laws.route import RouteLaw
+from epivs_mj.laws import needs_of
+from epivs_mj.laws.command import Command
 from epivs_mj.laws.smc import AlignedStartError
 from epivs_mj.outputs import record
-from epivs_mj.route.teach import TeachError, aim
-from epivs_mj.route.teach import for_scenario as route_of
+from epivs_mj.route.course import Course, course_of, log_columns
+from epivs_mj.route.teach import TeachError
 from epivs_mj.run.faults import Occlusion, jittered_latency
 from epivs_mj.run.stats import Stats
 from epivs_mj.sensing.factory import make_sensing, render_worker_of
-from epivs_mj.sensing.reading import Reading, Sensing, SensingFailure
+from epivs_mj.sensing.reading import Failure, Problem, Reading, Sensing, SensingFailure
 from epivs_mj.world.plant import Plant
 from epivs_mj.world.plants import make_plant
 
 if TYPE_CHECKING:
     from epivs_mj.world.render_worker import RenderWorker
+
+#: Every ``stop_reason`` a run can end with (docs/scenarios.md, "Stop reasons").
+STOP_REASONS = ("converged", "timeout", "aligned_start", "too_few_features", "lost_features",
+                "degenerate_geometry", "invalid_epipole", "left_workspace", "physics_warning",
+                "diverged", "interrupted", "error", "lost_key", "teach_failed", "stopped_short")
 
 #: Consecutive periods without a usable epipole before the run stops with ``invalid_epipole``.
 MAX_HOLD_S = 1.0
@@ -77,13 +84,62 @@ def divergence(dist: float, start_dist: float, closest: float, limits) -> str:
 
 
 
+class _RunState:
+    """The state of a run's clock and course between control periods (``Run``)."""
+
+    def __init__(self, scn: Scenario, dt: float, course: Course, occlusion: Occlusion,
+                 frng: np.random.Generator):
+        self.dt = dt
+        self.period = round(1.0 / (scn.camera.rate_hz * dt))  # plant steps per control period
+        self.lat = round(scn.camera.latency_s / dt)
+        self.n_end = round(scn.duration_s / dt)
+        self.max_hold = max(1, round(MAX_HOLD_S * scn.camera.rate_hz))
+        self.jitter = round(scn.faults.latency_jitter_s / dt)
+        self.course, self.occlusion = course, occlusion
+        self.frng = frng  # faults draw apart from the image noise
+        self.index = 0  # the course's current target
+        self.e13 = self.e31 = math.nan
+        self.reading = Reading()
+        self.start_dist = self.closest = math.nan
+        self.ahead: Callable | None = None
+        self.pending: deque[tuple[int, float, float]] = deque()
+        self.applied = 0  # queued commands the look-ahead applied (``RenderedSensing.ahead``)
+        self.k = 0  # plant steps since the start
+        self.holds = 0
+        self.due_last = 0
+
+    def retarget(self, pose: Pose, first: bool = False) -> None:
+        """The divergence guard measures from ``pose`` toward the current target: its start
+        distance at least the course's ``min_start_m``, and so the closest it came (but on the
+        first target, which starts from the true distance)."""
+        target = self.course.targets[self.index].pose
+        dist = math.hypot(pose.x - target.x, pose.z - target.z)
+        self.start_dist = max(dist, self.course.min_start_m)
+        self.closest = dist if first else self.start_dist
+
+    def queue(self, cmd: Command) -> None:
+        """Queue the period's command to fall due a latency (with its jitter) later, never before
+        the one queued last."""
+        self.due_last = max(self.due_last, self.k + jittered_latency(self.lat, self.jitter, self.frng))
+        self.pending.append((self.due_last, cmd.v, cmd.w))
+
+
 class Run:
-    """One run of a scenario; ``execute`` returns the metrics and leaves files in ``out_dir``."""
+    """One run of a scenario; ``execute`` returns the metrics and leaves files in ``out_dir``.
+
+    What it builds can be handed in instead (a benchmark times them so, without patching):
+    ``plant_factory`` makes the plant (``world.plants.make_plant``), ``log_writer`` the writer of
+    log.csv and timing.csv (``outputs.record.LogWriter``), ``render_worker`` the render worker of a
+    rendered run (``"auto"``: started here when the scenario wants one; the run closes it).
+    """
 
     def __init__(self, scn: Scenario, out_dir: Path, *, should_stop: Callable[[], bool] | None = None,
                  progress: Callable[[float], None] | None = None, video: Path | None = None,
-                 video_fps: float | None = None):
+                 video_fps: float | None = None, plant_factory: Callable[[Scenario], Plant] = make_plant,
+                 log_writer: type[record.LogWriter] = record.LogWriter,
+                 render_worker: RenderWorker | None | str = "auto"):
         self.scn = scn
+        self.plant_factory, self.log_writer, self._given_worker = plant_factory, log_writer, render_worker
         self.out = Path(out_dir)
         self.should_stop = should_stop or (lambda: False)
         self.progress = progress
@@ -98,18 +154,19 @@ class Run:
         wall0 = time.perf_counter()
         self.out.mkdir(parents=True, exist_ok=True)
         record.write_atomic(self.out / "scenario.toml", dumps(scn))
-        columns = record.COLUMNS + (("key",) if scn.route.active else ())
-        log = record.LogWriter(self.out / "log.csv", columns)
-        self._timing = record.LogWriter(self.out / "timing.csv", record.TIMING_COLUMNS)
+        columns = record.COLUMNS + log_columns(scn)
+        log = self.log_writer(self.out / "log.csv", columns)
+        self._timing = self.log_writer(self.out / "timing.csv", record.TIMING_COLUMNS)
         stats = Stats()
         plant = None
         reason, message = "error", ""
         try:
             # a rendered run's render worker first: its start (~0.6 s) is what the first period
             # waits for, and it goes on while this process builds the plant and imports the vision
-            self._worker = render_worker_of(scn)
+            given = self._given_worker
+            self._worker = render_worker_of(scn) if given == "auto" else given
             rng = np.random.default_rng(scn.seed)
-            plant = make_plant(scn)
+            plant = self.plant_factory(scn)
             reason, message = self._loop(plant, rng, log, stats)
         except SensingFailure as exc:
             reason, message = exc.reason, str(exc)
@@ -141,18 +198,19 @@ class Run:
 
     def _loop(self, plant: Plant, rng: np.random.Generator, log: record.LogWriter,
               stats: Stats) -> tuple[str, str]:
-        scn = self.scn
-        dt = plant.timestep
-        period = round(1.0 / (scn.camera.rate_hz * dt))
-        lat = round(scn.camera.latency_s / dt)
-        n_end = round(scn.duration_s / dt)
-        max_hold = max(1, round(MAX_HOLD_S * scn.camera.rate_hz))
+        """Start the course, then one control period after another until one ends the run."""
+        run = self._start(plant, rng, stats)
+        while True:
+            stop = self._period(run, plant, log, stats) or self._advance(run, plant, stats)
+            if stop:
+                return stop
 
-        route = self.route = route_of(scn, self.out / "keys") if scn.route.active else None
-        stats.route = route
-        start = route.start if route is not None else scn.start.pose
-        target = route.keys[0].pose if route is not None else Pose(0.0, 0.0, 0.0)
-        stats.target = target
+    def _start(self, plant: Plant, rng: np.random.Generator, stats: Stats) -> _RunState:
+        """Place the robot, take the start images (I3, I1, the first I2) and start the law toward
+        the course's first target."""
+        scn = self.scn
+        course = stats.course = course_of(scn, self.out / "keys")
+        start = course.start
         plant.reset(start)
         stats.pose = start
         stats.travel(start)
@@ -165,130 +223,134 @@ class Run:
 
             self.video = RunVideo(self.video_path, self.video_fps or scn.camera.rate_hz,
                                   scn.camera.camera, start, plant, sensing)
-            if route is not None:
-                self.video.aim(route.keys[0])
-        frng = np.random.default_rng([scn.seed, 1])  # faults draw apart from the image noise
-        jitter = round(f.latency_jitter_s / dt)
-        ctrl = make_law(scn) if route is None else RouteLaw(gains_of(scn), scn.route)
-        sensing.needs = ctrl.needs
-        if route is not None:
-            aim(sensing, route.keys[0])
+        law = course.law
+        sensing.needs = law.needs
+        course.aim(0, sensing, self.video)
         try:
             e13, e31 = sensing.start(start)
         except SensingFailure as exc:
-            if route is None or exc.reason != "too_few_features":
+            lost = course.lost(0, str(exc)) if exc.kind is Failure.TOO_FEW_FEATURES else None
+            if lost is None:
                 raise
-            raise SensingFailure("lost_key", f"key 0: {exc}") from None
+            raise lost from None
         stats.e13, stats.e31 = e13, e31
         reading = sensing.measure(start)
-        if route is not None:
-            ctrl.begin(0.0, e13, e31, reading, last=len(route.keys) == 1,
-                       odometry_m=route.keys[0].odometry_m)
-        else:
-            ctrl.reset(e13, e31, reading)
-        retreats = getattr(ctrl, "retreats", False)
-        key = 0  # the route's current key
-
-        start_dist = closest = math.hypot(start.x - target.x, start.z - target.z)
-        if route is not None:
-            start_dist = max(start_dist, scn.route.key_spacing_m)
+        course.begin(0, 0.0, e13, e31, reading)
+        run = _RunState(scn, plant.timestep, course, occ, np.random.default_rng([scn.seed, 1]))
+        run.e13, run.e31, run.reading = e13, e31, reading
+        run.retarget(start, first=True)
         # With a latency of a period or more, frame k + 1 depends only on commands already queued
         # at t_k: the sensing may render it while it measures frame k (``RenderedSensing.ahead``).
-        ahead = getattr(sensing, "ahead", None) if lat >= period else None
-        pending: deque[tuple[int, float, float]] = deque()
-        k = 0  # plant steps since the start
-        holds = 0
-        due_last = 0
-        while True:
-            t = k * dt
-            occ.update(t)
-            if ahead is not None:  # the next frame's state is known: the commands are queued
-                with plant.rewound():
-                    queued = deque(pending)
-                    _advance(plant, queued, k, k + period)
-                    ahead(plant.qpos())
-                applied = len(pending) - len(queued)
-            if k > 0:
-                if f.drop_prob > 0.0 and frng.random() < f.drop_prob:
-                    reading = Reading(problem="frame dropped")
-                else:
-                    sensing.needs = ctrl.needs  # a law may ask for more in one step than another
-                    reading = sensing.measure(plant.pose())
-            c0 = time.perf_counter()
-            cmd = ctrl(t, reading)
-            while route is not None and ctrl.reached:  # on to the next key, without stopping
-                stats.reached(key, t)
-                key += 1
-                target = stats.target = route.keys[key].pose
-                stats.key = key
-                if self.video is not None:
-                    self.video.aim(route.keys[key])
-                e13, e31, reading = sensing.retarget(route.keys[key])  # may end it: lost_key
-                ctrl.begin(t, e13, e31, reading, last=key == len(route.keys) - 1,
-                           odometry_m=route.keys[key].odometry_m)
-                cmd = ctrl(t, reading)
-                start_dist = max(math.hypot(plant.pose().x - target.x, plant.pose().z - target.z),
-                                 scn.route.key_spacing_m)
-                closest = start_dist
-            stats.key = key
-            control_ms = (time.perf_counter() - c0) * 1e3
-            if cmd.store_aligned:
-                sensing.store_aligned()
-                stats.t_step2 = t
-            self._row(log, t, plant, cmd, reading, e13, e31, control_ms, stats)
-            if self.video is not None:
-                self.video.record(t, plant.pose(), cmd, reading)
-            if cmd.mode == "depth_e22ar" and stats.t_e22ar is None:
-                stats.t_e22ar = t
-            if cmd.stop:
-                lim = scn.controller.stop_image_px
-                match = sensing.target_match_px() if lim > 0.0 else math.nan
-                if math.isfinite(match) and match > lim:
-                    return ("stopped_short", f"the law's stop condition holds, but the current image "
-                            f"is {match:.1f} px RMS from the target image "
-                            f"(> controller.stop_image_px = {lim:g})")
-                law = scn.controller.law
-                if route is not None:
-                    stats.reached(key, t)
-                    return "converged", f"the last of {len(route.keys)} keys reached"
-                return "converged", ("|e12 - e13| below controller.stop_px" if law == "becerra2011"
-                                     else f"the stop condition of controller.law = {law} holds")
-            holds = holds + 1 if cmd.mode == "hold" else 0
-            if holds >= max_hold:
-                if route is not None and "I2-I3" in reading.problem:
-                    return "lost_key", f"key {key}: {reading.problem}"
-                lost = "too few" in reading.problem
-                return ("lost_features" if lost else "invalid_epipole",
-                        reading.problem or "no usable epipole for a second")
-            if k >= n_end:
-                return "timeout", f"duration_s = {scn.duration_s:g} s reached"
-            if self.should_stop():
-                return "interrupted", "stopped by a signal"
-            due_last = max(due_last, k + jittered_latency(lat, jitter, frng))  # never overtakes
-            pending.append((due_last, cmd.v, cmd.w))
-            if ahead is not None:  # the period was stepped above: this command falls due after it
-                for _ in range(applied):
-                    pending.popleft()
-                plant.resume_ahead()
-                k += period
+        run.ahead = getattr(sensing, "ahead", None) if run.lat >= run.period else None
+        return run
+
+    def _period(self, run: _RunState, plant: Plant, log: record.LogWriter,
+                stats: Stats) -> tuple[str, str] | None:
+        """Measure, control and record the period starting at step ``run.k``; the stop of the
+        run, if this period ends it."""
+        scn, sensing, law = self.scn, self.sensing, run.course.law
+        t = run.k * run.dt
+        run.occlusion.update(t)
+        if run.ahead is not None:  # the next frame's state is known: the commands are queued
+            with plant.rewound():
+                queued = deque(run.pending)
+                _advance(plant, queued, run.k, run.k + run.period)
+                run.ahead(plant.qpos())
+            run.applied = len(run.pending) - len(queued)
+        if run.k > 0:
+            if scn.faults.drop_prob > 0.0 and run.frng.random() < scn.faults.drop_prob:
+                run.reading = Reading(problem="frame dropped", kind=Problem.DROPPED)
             else:
-                k = _advance(plant, pending, k, k + period)
-            pose = plant.pose()
-            stats.pose = pose
-            stats.travel(pose)
-            stats.sim_time = k * dt
-            warn = plant.warning()
-            if warn:
-                return "physics_warning", warn
-            dist = math.hypot(pose.x - target.x, pose.z - target.z)
-            if dist > scn.limits.max_distance_m:
-                return "left_workspace", f"more than {scn.limits.max_distance_m:g} m from the target"
-            closest = min(closest, dist)
-            diverged = "" if retreats else divergence(dist, start_dist, closest, scn.limits)
-            if diverged:
-                return "diverged", diverged
-            if self.progress is not None:
-                self.progress(k * dt)
+                sensing.needs = law.needs  # a law may ask for more in one step than another
+                run.reading = sensing.measure(plant.pose())
+        c0 = time.perf_counter()
+        cmd = law(t, run.reading)
+        while law.reached:  # on to the course's next target, without stopping
+            cmd = self._next_target(run, plant, stats, t)
+        stats.target_index = run.index
+        control_ms = (time.perf_counter() - c0) * 1e3
+        if cmd.store_aligned:
+            sensing.store_aligned()
+        stats.commanded(t, cmd)
+        self._row(log, t, plant, cmd, run.reading, run.e13, run.e31, control_ms, stats)
+        if self.video is not None:
+            self.video.record(t, plant.pose(), cmd, run.reading)
+        if cmd.stop:
+            return self._stopped(run, stats, t)
+        run.holds = run.holds + 1 if cmd.mode == "hold" else 0
+        if run.holds >= run.max_hold:
+            return self._lost(run)
+        if run.k >= run.n_end:
+            return "timeout", f"duration_s = {scn.duration_s:g} s reached"
+        if self.should_stop():
+            return "interrupted", "stopped by a signal"
+        run.queue(cmd)
+        return None
+
+    def _next_target(self, run: _RunState, plant: Plant, stats: Stats, t: float) -> Command:
+        """The current target is reached at time ``t``: start the law toward the next (the
+        sensing's ``retarget``, which may end the run: ``lost_key``); its first command."""
+        stats.reached(run.index, t)
+        run.index += 1
+        course = run.course
+        course.aim(run.index, self.sensing, self.video)
+        run.e13, run.e31, run.reading = self.sensing.retarget(course.targets[run.index])
+        course.begin(run.index, t, run.e13, run.e31, run.reading)
+        cmd = course.law(t, run.reading)
+        run.retarget(plant.pose())
+        return cmd
+
+    def _stopped(self, run: _RunState, stats: Stats, t: float) -> tuple[str, str]:
+        """The law's stop holds at time ``t``: converged, or stopped short of the target image."""
+        lim = self.scn.controller.stop_image_px
+        match = self.sensing.target_match_px() if lim > 0.0 else math.nan
+        if math.isfinite(match) and match > lim:
+            return ("stopped_short", f"the law's stop condition holds, but the current image "
+                    f"is {match:.1f} px RMS from the target image "
+                    f"(> controller.stop_image_px = {lim:g})")
+        stats.reached(run.index, t)
+        return "converged", run.course.law.stop_message
+
+    def _lost(self, run: _RunState) -> tuple[str, str]:
+        """A second of periods without a usable epipole: why (the target's view lost, too few
+        features, or no epipole)."""
+        r = run.reading
+        if r.kind & Problem.TARGET:
+            lost = run.course.lost(run.index, r.problem)
+            if lost is not None:
+                return lost.reason, str(lost)
+        return ("lost_features" if r.kind & Problem.TOO_FEW else "invalid_epipole",
+                r.problem or "no usable epipole for a second")
+
+    def _advance(self, run: _RunState, plant: Plant, stats: Stats) -> tuple[str, str] | None:
+        """Step the plant through the period under the queued commands; the stop of the run when
+        the simulation's guards end it."""
+        if run.ahead is not None:  # the period was stepped above: this command falls due after it
+            for _ in range(run.applied):
+                run.pending.popleft()
+            plant.resume_ahead()
+            run.k += run.period
+        else:
+            run.k = _advance(plant, run.pending, run.k, run.k + run.period)
+        pose = plant.pose()
+        stats.pose = pose
+        stats.travel(pose)
+        stats.sim_time = run.k * run.dt
+        warn = plant.warning()
+        if warn:
+            return "physics_warning", warn
+        target = run.course.targets[run.index].pose
+        dist = math.hypot(pose.x - target.x, pose.z - target.z)
+        lim = self.scn.limits
+        if dist > lim.max_distance_m:
+            return "left_workspace", f"more than {lim.max_distance_m:g} m from the target"
+        run.closest = min(run.closest, dist)
+        diverged = "" if run.course.law.retreats else divergence(dist, run.start_dist, run.closest, lim)
+        if diverged:
+            return "diverged", diverged
+        if self.progress is not None:
+            self.progress(run.k * run.dt)
+        return None
 
     def _row(self, log: record.LogWriter, t: float, plant: Plant, cmd, reading, e13: float,
              e31: float, control_ms: float, stats: Stats) -> None:
@@ -302,7 +364,7 @@ class Run:
             "e13": e13, "e31": e31, "e23": reading.e23, "e32": reading.e32, "e12": reading.e12,
             "e21": reading.e21, "e22ar": reading.e22ar, "e2ar2": reading.e2ar2,
             "e23_ref": cmd.e23_ref, "e32_ref": cmd.e32_ref,
-            "wl_cmd": wl_c, "wr_cmd": wr_c, "wl": wl, "wr": wr, "key": stats.key,
+            "wl_cmd": wl_c, "wr_cmd": wr_c, "wl": wl, "wr": wr, "key": stats.target_index,
             "n12": reading.n12, "n23": reading.n23, "n22ar": reading.n22ar,
             "inliers12": reading.inliers12, "inliers23": reading.inliers23,
             "inliers22ar": reading.inliers22ar, "match23_px": reading.match23_px,

@@ -6,11 +6,11 @@ import math
 
 import numpy as np
 
-from epivs_mj.config.keys import Route
 from epivs_mj.config.scenario import Scenario
-from epivs_mj.geometry import Pose, wrap_angle
-from epivs_mj.route.paths import distance_to_path, path_length
-from epivs_mj.sensing.reading import Reading
+from epivs_mj.geometry import TARGET, Pose, wrap_angle
+from epivs_mj.laws.command import Command
+from epivs_mj.route.course import Course
+from epivs_mj.sensing.reading import Problem, Reading
 
 
 class Stats:
@@ -30,15 +30,14 @@ class Stats:
         self.path = self.reverse = 0.0
         self._last_pose: Pose | None = None
         self.min_matches: int | None = None
-        self.target = Pose(0.0, 0.0, 0.0)  # the current target: C3, or the route's current key
-        self.route: Route | None = None
-        self.key = 0
-        self.reached_at: list[tuple[int, float]] = []  # (key, t) as each key is reached
-        self.driven: list[tuple[float, float]] = []
+        self.course: Course | None = None
+        self.target_index = 0  # the course's current target
+        self.reached_at: list[tuple[int, float]] = []  # (target, t) as each target is reached
+        self.driven: list[tuple[float, float]] = []  # the path, once per control period
 
-    def reached(self, key: int, t: float) -> None:
-        """Key ``key`` of the route reached at time ``t``."""
-        self.reached_at.append((key, t))
+    def reached(self, index: int, t: float) -> None:
+        """Target ``index`` of the course reached at time ``t``."""
+        self.reached_at.append((index, t))
 
     def travel(self, pose: Pose) -> None:
         """Add the chord from the last pose to ``pose`` (sampled once per control period) to the path
@@ -46,8 +45,7 @@ class Stats:
         heading halfway between the two poses (for a unicycle arc, the chord's own direction) is
         negative."""
         last, self._last_pose = self._last_pose, pose
-        if self.route is not None:
-            self.driven.append((pose.x, pose.z))
+        self.driven.append((pose.x, pose.z))
         if last is None:
             return
         dx, dz = pose.x - last.x, pose.z - last.z
@@ -59,12 +57,20 @@ class Stats:
 
     def matched(self, reading: Reading) -> None:
         """Keep the fewest I2-I3 correspondences of any period that had an image."""
-        if reading.problem == "frame dropped":
+        if reading.kind & Problem.DROPPED:
             return
         n = int(reading.n23)
         self.min_matches = n if self.min_matches is None else min(self.min_matches, n)
 
-    def add(self, cmd) -> None:
+    def commanded(self, t: float, cmd: Command) -> None:
+        """The law's command of the period at ``t``: when step 2 began (I2ar stored, eq. 22) and
+        when its rotation switched to e22ar."""
+        if cmd.store_aligned:
+            self.t_step2 = t
+        if cmd.mode == "depth_e22ar" and self.t_e22ar is None:
+            self.t_e22ar = t
+
+    def add(self, cmd: Command) -> None:
         self.steps += 1
         self.max_v = max(self.max_v, abs(cmd.v))
         self.max_w = max(self.max_w, abs(cmd.w))
@@ -76,12 +82,11 @@ class Stats:
         self._w_prev = cmd.w
 
     def metrics(self, scn: Scenario, reason: str, message: str, wall: float) -> dict:
-        p = self.pose
-        goal = self.route.keys[-1].pose if self.route is not None else self.target
+        p, c = self.pose, self.course
+        goal = c.targets[-1].pose if c is not None else TARGET  # None: ended before its course
         pos = math.hypot(p.x - goal.x, p.z - goal.z)
         head = abs(math.degrees(wrap_angle(p.phi - goal.phi)))
-        d0 = math.hypot(scn.start.x, scn.start.z) if self.route is None else path_length(
-            self.route.path)
+        d0 = c.length_m if c is not None else math.hypot(scn.start.x, scn.start.z)
         out = {
             "name": scn.name,
             "law": scn.controller.law,
@@ -113,17 +118,7 @@ class Stats:
             "sensing": scn.sensing,
             "plant": scn.plant,
         }
-        if self.route is not None:
-            r = self.route
-            dev = distance_to_path(np.array(self.driven), r.path[:, :2]) if self.driven and len(
-                r.path) else np.array([math.nan])
-            out["route"] = {
-                "keys_total": len(r.keys),
-                "keys_reached": len(self.reached_at),
-                "max_deviation_m": float(np.max(dev)),
-                "length_m": path_length(r.path),
-                "key": self.key,
-                "reached_s": [t for _, t in self.reached_at],
-                "start": {"x_m": r.start.x, "z_m": r.start.z, "phi_deg": math.degrees(r.start.phi)},
-            }
+        if c is not None:
+            out.update(c.metrics(np.array(self.driven).reshape(-1, 2),
+                                 [t for _, t in self.reached_at], self.target_index))
         return out

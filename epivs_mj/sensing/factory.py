@@ -7,7 +7,8 @@ from typing import TYPE_CHECKING
 
 import numpy as np
 
-from epivs_mj.config.scenario import Scenario, estimator_of
+from epivs_mj.config import auto
+from epivs_mj.config.scenario import Scenario
 from epivs_mj.sensing.exact import ExactSensing
 from epivs_mj.sensing.points import PointsSensing, paper_points
 from epivs_mj.sensing.reading import Sensing
@@ -20,12 +21,10 @@ if TYPE_CHECKING:
 
 def point_cloud(scn: Scenario) -> np.ndarray:
     """The 3D points of ``sensing = "points"``: the paper's cloud or the MuJoCo scene's corners."""
-    cloud = scn.points.cloud
-    if cloud == "auto":
-        cloud = "patterns" if scn.plant == "mujoco" or scn.route.active else "paper"
-    if cloud == "paper":
+    if auto.point_cloud(scn.points.cloud, scn.plant, scn.route.active) == "paper":
         return paper_points()
-    from epivs_mj.world.patterns import layout, pattern_corners
+    from epivs_mj.world.corners import pattern_corners
+    from epivs_mj.world.layouts import layout
 
     return pattern_corners(layout(scn.scene))
 
@@ -41,7 +40,7 @@ def make_sensing(scn: Scenario, plant: Plant, rng: np.random.Generator,
         points = point_cloud(scn) if want else None
         return ExactSensing(cam, scn.camera.noise_px, rng, points)
     if scn.sensing == "points":
-        est = estimator_of(scn) if scn.vision.estimator in ("auto", "planar") else "8point"
+        est = auto.points_estimator(scn.vision.estimator, scn.route.active)
         return PointsSensing(cam, point_cloud(scn), scn.camera.noise_px, rng, method=est,
                              alpha_e=scn.controller.alpha_e)
     if worker == "auto":

@@ -10,7 +10,15 @@ import time
 import numpy as np
 
 from epivs_mj.geometry import TARGET, Camera, Pose
-from epivs_mj.sensing.reading import NAN, Reading, SensingFailure, rms_distance, zoom_fields
+from epivs_mj.sensing.reading import (
+    NAN,
+    Failure,
+    Reading,
+    SensingFailure,
+    problem_of,
+    rms_distance,
+    zoom_fields,
+)
 from epivs_mj.vision.fundamental import INVALID, NO_PARALLAX, PairEstimate, pair_epipoles
 from epivs_mj.vision.measures import EPIPOLES_ONLY, pnp_pose, scale_error
 
@@ -85,12 +93,12 @@ class PointsSensing:
         self._i1 = self.image(c1)
         self._ar = None
         if self._i3[1].sum() < self.min_points:
-            raise SensingFailure("too_few_features", "the target image sees too few points")
+            raise SensingFailure(Failure.TOO_FEW_FEATURES, "the target image sees too few points")
         if self._i1[1].sum() < self.min_points:
-            raise SensingFailure("too_few_features", "the initial image sees too few points")
+            raise SensingFailure(Failure.TOO_FEW_FEATURES, "the initial image sees too few points")
         p13 = self._pair(*self._matched(self._i1, self._i3))
         if not p13.valid:
-            raise SensingFailure("degenerate_geometry", f"I1-I3: {p13.reason}")
+            raise SensingFailure(Failure.DEGENERATE_GEOMETRY, f"I1-I3: {p13.reason}")
         return p13.e_ab, p13.e_ba
 
     def retarget(self, key) -> tuple[float, float, Reading]:
@@ -99,7 +107,7 @@ class PointsSensing:
         self._i1, self._ar = self._i2, None
         p13 = self._pair(*self._matched(self._i1, self._i3))
         if not p13.valid and p13.reason != NO_PARALLAX:  # no parallax: the key is a turn away
-            raise SensingFailure("lost_key", f"key {key.index}: I1-I3 ({p13.n} correspondences): "
+            raise SensingFailure(Failure.LOST_KEY, f"key {key.index}: I1-I3 ({p13.n} correspondences): "
                                  f"{p13.reason}")
         return p13.e_ab, p13.e_ba, self._read(time.perf_counter())
 
@@ -124,7 +132,7 @@ class PointsSensing:
             n12=p12.n, n23=p23.n, n22ar=par.n,
             inliers12=p12.inliers, inliers23=p23.inliers, inliers22ar=par.inliers, match23_px=match,
             no_parallax23=p23.reason == NO_PARALLAX, render_ms=(t1 - t0) * 1e3,
-            estimate_ms=(t2 - t1) * 1e3, problem=problem,
+            estimate_ms=(t2 - t1) * 1e3, problem=problem, kind=problem_of(p23),
         )
         if self.needs.pose:
             uv, vis = self._i2

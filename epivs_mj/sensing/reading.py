@@ -8,15 +8,43 @@ point).
 
 from __future__ import annotations
 
+import enum
 import math
 from typing import NamedTuple, Protocol
 
 import numpy as np
 
 from epivs_mj.geometry import Pose
+from epivs_mj.vision.fundamental import TOO_FEW, PairEstimate
 from epivs_mj.vision.measures import Needs, zoom_shift
 
 NAN = math.nan
+
+
+class Problem(enum.Flag):
+    """What kept a period's reading from measuring (``Reading.kind``; ``Reading.problem`` says it
+    in words). Flags: one period may have several."""
+
+    NONE = 0
+    #: No frame this period (``faults.drop_prob``).
+    DROPPED = enum.auto()
+    #: The current image I2 and the target image I3 gave no epipoles (e23, e32 are NaN).
+    TARGET = enum.auto()
+    #: An image pair had too few correspondences to estimate (``fundamental.TOO_FEW``).
+    TOO_FEW = enum.auto()
+
+
+class Failure(str, enum.Enum):
+    """Why a sensing ends the run (``SensingFailure.kind``); the value is the run's stop_reason."""
+
+    #: The start's images (I1, I3), or what they share, hold too few features.
+    TOO_FEW_FEATURES = "too_few_features"
+    #: An image pair the law cannot start from (no parallax, a degenerate F).
+    DEGENERATE_GEOMETRY = "degenerate_geometry"
+    #: The current image tracks too few features.
+    LOST_FEATURES = "lost_features"
+    #: A route's key cannot be matched with the current view.
+    LOST_KEY = "lost_key"
 
 
 def rms_distance(pa: np.ndarray, pb: np.ndarray) -> float:
@@ -49,6 +77,8 @@ class Reading(NamedTuple):
     track_ms: float = 0.0
     estimate_ms: float = 0.0
     problem: str = ""
+    #: What kept the period from measuring, as flags (``Problem``; ``problem`` says it in words).
+    kind: Problem = Problem.NONE
     #: The camera pose the sensing measured (m, m, rad; NaN unless the law asks for it,
     #: ``measures.Needs.pose``): the true pose under exact sensing, PnP on the known 3D points
     #: otherwise (``measures.pnp_pose``).
@@ -71,11 +101,26 @@ class Reading(NamedTuple):
 
 
 class SensingFailure(RuntimeError):
-    """A sensing problem that ends the run; ``reason`` is the run's ``stop_reason``."""
+    """A sensing problem that ends the run: its ``kind`` (a ``Failure``) and a one-line message."""
 
-    def __init__(self, reason: str, message: str):
+    def __init__(self, kind: Failure | str, message: str):
         super().__init__(message)
-        self.reason = reason
+        self.kind = Failure(kind)
+
+    @property
+    def reason(self) -> str:
+        """The run's ``stop_reason``: the kind's value."""
+        return self.kind.value
+
+
+def problem_of(p23: PairEstimate, *others: PairEstimate | None) -> Problem:
+    """The ``Problem`` flags of a period's pairs: I2-I3 (``p23``) and the ``others`` it estimated
+    (None: not estimated this period)."""
+    pairs = [p for p in (p23, *others) if p is not None]
+    kind = Problem.NONE if p23.valid else Problem.TARGET
+    if any(not p.valid and p.reason == TOO_FEW for p in pairs):
+        kind |= Problem.TOO_FEW
+    return kind
 
 
 class Sensing(Protocol):
@@ -99,7 +144,7 @@ class Sensing(Protocol):
     def retarget(self, key) -> tuple[float, float, Reading]:
         """Route runs (``epivs_mj.route.teach``): the next segment. The last current image becomes I1
         and ``key`` (a ``route.Key``) the target I3; returns the new (e13, e31) and the last
-        image's reading against the new target. ``SensingFailure("lost_key")`` when the key cannot
+        image's reading against the new target. ``SensingFailure(Failure.LOST_KEY)`` when the key cannot
         be matched."""
 
     def target_match_px(self) -> float:

@@ -21,7 +21,7 @@ Guards: a pair with fewer than ``vision.min_corners`` correspondences, a degener
 or an epipole that jumps more than ``vision.max_jump_px`` from the pair's previous estimate (valid
 F, accepted or not, so that one outlier costs at most two periods) gives NaN epipoles for that pair
 and a short ``Reading.problem``; the controller holds its command on NaN. Fewer than
-``min_corners`` tracked corners in the current image raise ``SensingFailure("lost_features")``.
+``min_corners`` tracked corners in the current image raise ``SensingFailure(Failure.LOST_FEATURES)``.
 """
 
 from __future__ import annotations
@@ -34,13 +34,16 @@ from typing import NamedTuple
 import cv2
 import numpy as np
 
+from epivs_mj.config import auto
 from epivs_mj.config.scenario import Scenario, estimator_of
-from epivs_mj.config.schema import AUTO
 from epivs_mj.geometry import TARGET, Pose
-from epivs_mj.sensing.reading import Reading, SensingFailure, rms_distance, zoom_fields
+from epivs_mj.sensing.reading import Failure, Reading, SensingFailure, problem_of, rms_distance, zoom_fields
+from epivs_mj.vision.detection import centred
 from epivs_mj.vision.fundamental import NO_PARALLAX, PairEstimate, pair_epipoles
+from epivs_mj.vision.identification import detect_identified
 from epivs_mj.vision.measures import EPIPOLES_ONLY, pnp_pose, scale_error
-from epivs_mj.vision.tracker import Tracker, VisionParams, centred, detect_identified
+from epivs_mj.vision.params import VisionParams
+from epivs_mj.vision.tracker import Tracker
 from epivs_mj.world import render_worker
 from epivs_mj.world.render_worker import RenderWorker
 
@@ -61,20 +64,10 @@ def params_of(scn: Scenario) -> VisionParams:
                         redetect_every=v.redetect_every, layout=scn.scene)
 
 
-#: ``vision.no_parallax_px = "auto"``: at least this (px). Rendered corners are off their true
-#: image points by about 0.1 px (median) without any added noise; at 0.25 px, a robot 2.3 cm from a
-#: key's position, turned 16 deg from its view, found 0.65 px of homography residual, and the
-#: epipoles of so short a baseline turned it the wrong way (the rendered u-turn route's corner key).
-RENDERED_NO_PARALLAX_PX = 0.5
-
-
 def no_parallax_px(scn: Scenario) -> float:
     """The homography residual (RMS px) below which a pair has no parallax for ``scn``:
-    ``vision.no_parallax_px``, or for "auto" max(``RENDERED_NO_PARALLAX_PX``, 2.5
-    ``camera.noise_px``): above what the image noise alone leaves (about 2 noise_px RMS for noise
-    in both images)."""
-    v = scn.vision.no_parallax_px
-    return max(RENDERED_NO_PARALLAX_PX, 2.5 * scn.camera.noise_px) if v == AUTO else float(v)
+    ``vision.no_parallax_px``, "auto" resolved (``auto.no_parallax_px``)."""
+    return auto.no_parallax_px(scn.vision.no_parallax_px, scn.camera.noise_px)
 
 
 class Corners(NamedTuple):
@@ -205,19 +198,19 @@ class RenderedSensing:
         for what, n in (("target image I3", len(i3)), ("initial image I1", len(self.tracker))):
             if n < self.min_n:
                 raise SensingFailure(
-                    "too_few_features", f"the {what} has {n} identified corners, fewer than "
+                    Failure.TOO_FEW_FEATURES, f"the {what} has {n} identified corners, fewer than "
                     f"vision.min_corners = {self.min_n}: the patterns are not in view")
         self._i3 = self._measured(np.fromiter(i3, int, len(i3)), np.array(list(i3.values())))
         self._i1 = self._measured(self.tracker.ids, self.tracker.pts)
         shared = len(np.intersect1d(self._i1.ids, self._i3.ids, assume_unique=True))
         if shared < self.min_n:
             raise SensingFailure(
-                "too_few_features", f"the initial image I1 shares {shared} identified corners with "
+                Failure.TOO_FEW_FEATURES, f"the initial image I1 shares {shared} identified corners with "
                 f"the target image I3, fewer than vision.min_corners = {self.min_n}: the patterns "
                 "that the target sees are out of view from this start")
         p13 = self._pair("13", *self._i1.matched(self._i3))
         if not p13.valid:
-            raise SensingFailure("degenerate_geometry", f"I1-I3 ({p13.n} correspondences): "
+            raise SensingFailure(Failure.DEGENERATE_GEOMETRY, f"I1-I3 ({p13.n} correspondences): "
                                  f"{p13.reason}")
         return p13.e_ab, p13.e_ba
 
@@ -229,12 +222,12 @@ class RenderedSensing:
         self._i1, self._ar, self._last = self._i2, None, {}
         shared = len(np.intersect1d(self._i1.ids, self._i3.ids, assume_unique=True))
         if shared < self.min_n:
-            raise SensingFailure("lost_key", f"key {key.index} shares {shared} identified corners "
+            raise SensingFailure(Failure.LOST_KEY, f"key {key.index} shares {shared} identified corners "
                                  f"with the current view, fewer than vision.min_corners = "
                                  f"{self.min_n}")
         p13 = self._pair("13", *self._i1.matched(self._i3))
         if not p13.valid and p13.reason != NO_PARALLAX:  # no parallax: the key is a turn away
-            raise SensingFailure("lost_key", f"key {key.index}: I1-I3 ({p13.n} correspondences): "
+            raise SensingFailure(Failure.LOST_KEY, f"key {key.index}: I1-I3 ({p13.n} correspondences): "
                                  f"{p13.reason}")
         self._first = p13.valid
         return p13.e_ab, p13.e_ba, self._read(*([time.perf_counter()] * 3))
@@ -254,7 +247,7 @@ class RenderedSensing:
         t2 = time.perf_counter()
         if len(self.tracker) < self.min_n:
             raise SensingFailure(
-                "lost_features", f"the current image tracks {len(self.tracker)} corners, fewer than "
+                Failure.LOST_FEATURES, f"the current image tracks {len(self.tracker)} corners, fewer than "
                 f"vision.min_corners = {self.min_n}")
         self._i2 = self._measured(self.tracker.ids, self.tracker.pts)
         return self._read(t0, t1, t2)
@@ -268,7 +261,7 @@ class RenderedSensing:
         par = self._pair("22ar", *self._i2.matched(self._ar)) if self._ar is not None else None
         t3 = time.perf_counter()
         if self._first and not p23.valid:  # the controller cannot start from a NaN e23(0), e32(0)
-            raise SensingFailure("degenerate_geometry", f"I2-I3 at the start: {p23.reason}")
+            raise SensingFailure(Failure.DEGENERATE_GEOMETRY, f"I2-I3 at the start: {p23.reason}")
         self._first = False
         problems = [f"I2-I3: {p23.reason}" if not p23.valid else "",
                     f"I1-I2: {p12.reason}" if not p12.valid else "",
@@ -279,12 +272,13 @@ class RenderedSensing:
             n12=p12.n, n23=p23.n, inliers12=p12.inliers, inliers23=p23.inliers, match23_px=match,
             no_parallax23=p23.reason == NO_PARALLAX,
             render_ms=(t1 - t0) * 1e3, track_ms=(t2 - t1) * 1e3, estimate_ms=(t3 - t2) * 1e3,
-            problem="; ".join(p for p in problems if p),
+            problem="; ".join(p for p in problems if p), kind=problem_of(p23, p12, par),
         )
         if par is not None:
             r = r._replace(e22ar=par.e_ab, e2ar2=par.e_ba, n22ar=par.n, inliers22ar=par.inliers)
         if self.needs.pose:  # PnP on the identified corners, whose 3D positions are known
-            from epivs_mj.world.patterns import layout, pattern_corners
+            from epivs_mj.world.corners import pattern_corners
+            from epivs_mj.world.layouts import layout
 
             r = r.with_pose(pnp_pose(pattern_corners(layout(self.prm.layout))[self._i2.ids], self._i2.pts,
                                      self.needs.alpha_e))

@@ -44,6 +44,8 @@ PLANAR_RMS_PX = 0.25
 #: ``PairEstimate.reason`` of a pair that a homography explains (no parallax: planar scene, pure
 #: rotation, or the views too close for the points' noise).
 NO_PARALLAX = "degenerate: a homography explains the pair"
+#: ``PairEstimate.reason`` of a pair with fewer than ``MIN_POINTS`` correspondences.
+TOO_FEW = "too few correspondences"
 
 #: Most Gauss-Newton steps of ``refine_sampson`` (it converges in 2-4 from the 8-point fit), and
 #: the relative decrease of the cost below which it stops (the epipoles then move < 1e-5 px).
@@ -262,7 +264,7 @@ def pair_epipoles(pa: np.ndarray, pb: np.ndarray, method: str = "8point",
     point; the others fit a general F."""
     n = len(pa)
     if n < MIN_POINTS:
-        return PairEstimate(math.nan, math.nan, n, 0, False, "too few correspondences")
+        return PairEstimate(math.nan, math.nan, n, 0, False, TOO_FEW)
     pa = np.ascontiguousarray(pa, dtype=np.float64)
     pb = np.ascontiguousarray(pb, dtype=np.float64)
     (Ta, qa), (Tb, qb) = hartley_normalise(pa), hartley_normalise(pb)

@@ -202,6 +202,7 @@ class RenderWorker:
         self._views: list[np.ndarray] = []
         self._proc = None
         self._conn = None
+        self.cpu_s: float | None = None  # the worker's CPU seconds, once closed (``close``)
         _tracker_started()
         self._finalizer = weakref.finalize(self, _shutdown, None, None, self._slots)
         try:
@@ -311,12 +312,27 @@ class RenderWorker:
         return self._proc.pid if self._proc is not None else None
 
     def close(self) -> None:
-        """Stop the worker and free its shared memory; safe to call more than once."""
+        """Stop the worker and free its shared memory; safe to call more than once. The CPU
+        seconds the worker process used are kept in ``cpu_s`` (``process_cpu_s``, read just before
+        it stops; None where it cannot be read)."""
         self._views = []
         if self._finalizer.alive:
+            pid = self.pid
+            self.cpu_s = process_cpu_s(pid) if pid is not None else None
             self._finalizer()
             _tracker_done()
         atexit.unregister(self._finalizer)
+
+
+def process_cpu_s(pid: int) -> float | None:
+    """CPU seconds (user + system) that process ``pid`` has used so far, from /proc (Linux); None
+    where there is no /proc entry to read."""
+    try:
+        with open(f"/proc/{pid}/stat") as f:
+            fields = f.read().rsplit(")", 1)[1].split()
+    except (OSError, IndexError):
+        return None
+    return (int(fields[11]) + int(fields[12])) / os.sysconf("SC_CLK_TCK")
 
 
 #: The worker ``prestart`` started, until ``for_scenario`` takes it.

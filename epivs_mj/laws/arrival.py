@@ -1,0 +1,33 @@
+"""When step 2 has arrived: a quantity within its tolerance over the last periods, and the noise
+floor of those periods that scales the automatic stop (``stop_px = "auto"``)."""
+
+from __future__ import annotations
+
+import math
+from collections import deque
+
+#: Periods of step 2 over which the noise of xi12, xi21 is estimated for the auto stop.
+NOISE_WINDOW = 8
+
+
+def reached(x: float, xs: deque, tol: float, cap: float) -> bool:
+    """A stop condition under noise: the mean of the window ``xs`` within
+    min(max(tol, 2 sigma / sqrt(n)), cap) and the current ``x`` within min(max(tol, 3 sigma), cap),
+    sigma the ``noise_floor`` of the window."""
+    sigma = noise_floor(xs)
+    mean = sum(xs) / len(xs)
+    return (abs(mean) < min(max(tol, 2.0 * sigma / math.sqrt(len(xs))), cap)
+            and abs(x) < min(max(tol, 3.0 * sigma), cap))
+
+
+def noise_floor(xs: deque) -> float:
+    """Robust std of the noise on a slowly varying signal (px): 1.4826 MAD of its second
+    differences / sqrt(6) (a second difference of white noise has variance 6 sigma^2); 0 for fewer
+    than four samples."""
+    if len(xs) < 4:
+        return 0.0
+    v = list(xs)
+    d2 = sorted(abs(v[i + 1] - 2.0 * v[i] + v[i - 1]) for i in range(1, len(v) - 1))
+    n = len(d2)
+    med = d2[n // 2] if n % 2 else 0.5 * (d2[n // 2 - 1] + d2[n // 2])
+    return 1.4826 * med / math.sqrt(6.0)
