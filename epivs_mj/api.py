@@ -66,7 +66,7 @@ def run(scenario: Scenario | str | Path, out: str | Path, overrides: Overrides =
 
 
 def sweep(sweep_file: str | Path, out: str | Path, *, workers: int = 1,
-          scheduler: str | None = None) -> list[dict]:
+          scheduler: str | None = None, retries: int = 2) -> list[dict]:
     """Run a sweep file (a path or a shipped name, ``studies/noise``) into ``out`` (results.csv,
     runs/, compare.md where the law varies) and return its rows; finished runs are skipped."""
     from epivs_mj.studies import sweep as sweeps
@@ -75,4 +75,4 @@ def sweep(sweep_file: str | Path, out: str | Path, *, workers: int = 1,
     sw = sweeps.load_sweep(path)
     folder = record.prepare_out(out, "runs")
     record.write_atomic(folder / "sweep.toml", path.read_text())
-    return sweeps.execute(sw, folder, workers, scheduler)
+    return sweeps.execute(sw, folder, workers, scheduler, retries=retries)

@@ -4,7 +4,9 @@ SCENARIO is a file or the name of a shipped scenario (``lab_direct``, ``paper/fi
 ``epivs-mj scenarios`` lists them).
 
 Exit codes: 0 the run converged, 1 it ended without converging, 2 bad input (one line on stderr,
-no traceback), 130 / 143 interrupted by SIGINT / SIGTERM.
+no traceback), 130 / 143 interrupted by SIGINT / SIGTERM. A file that cannot be written (a full
+disk, an I/O error, a read-only or vanished folder) is one line, ``cannot write PATH: REASON``,
+and exit 1; plots or a video not written do not change a run's exit code.
 """
 
 from __future__ import annotations
@@ -27,6 +29,7 @@ from epivs_mj.outputs import plot_worker, record
 
 if TYPE_CHECKING:
     from epivs_mj.config.scenario import Scenario
+    from epivs_mj.run.loop import Run
 
 EXIT_CONVERGED, EXIT_NOT_CONVERGED, EXIT_BAD_INPUT = 0, 1, 2
 
@@ -56,10 +59,12 @@ class _Signals:
         return self.signum is not None
 
 
-def _run(scn: Scenario, out: Path, args: argparse.Namespace) -> tuple[dict, int | None]:
-    """The run itself, with its progress bar and signal handling; returns its metrics and the
-    signal that stopped it (None if none did)."""
-    from epivs_mj.run.loop import run
+def _run(scn: Scenario, out: Path,
+         args: argparse.Namespace) -> tuple[Run, int | None, record.WriteError | None]:
+    """The run itself, with its progress bar and signal handling; returns it (``metrics``, None
+    when it never started), the signal that stopped it (None if none did) and the file it could
+    not write before it started or after it ended (scenario.toml, log.csv, metrics.json)."""
+    from epivs_mj.run.loop import Run
 
     video = out / "video.mp4" if args.video else None
     progress = None
@@ -73,11 +78,34 @@ def _run(scn: Scenario, out: Path, args: argparse.Namespace) -> tuple[dict, int 
             bar.n = round(min(t, scn.duration_s), 1)
             bar.refresh() if int(t * 10) % 10 == 0 else None
 
+    error = None
     with _Signals() as sig:
-        metrics = run(scn, out, should_stop=sig, progress=progress, video=video, video_fps=args.video_fps)
+        r = Run(scn, out, should_stop=sig, progress=progress, video=video, video_fps=args.video_fps)
+        try:
+            r.execute()
+        except record.WriteError as exc:
+            error = exc
     if bar is not None:
         bar.close()
-    return metrics, sig.signum
+    return r, sig.signum, error
+
+
+def _plots(out: Path, args: argparse.Namespace, plotter: plot_worker.PlotWorker | None) -> str:
+    """Draw the run's plots; '' or the line that says which could not be written."""
+    try:
+        plot_worker.plots_of(out, tuple(args.plot_format or ["png"]), plotter)
+    except OSError as exc:  # a converged run stays converged: said, not failed
+        return f"plots not written: {exc.filename}: {exc.strerror}" if exc.filename else \
+            f"plots not written: {exc}"
+    return ""
+
+
+def _os_line(exc: OSError) -> str:
+    """One line for an OSError: ``cannot write PATH: REASON`` (``record.WriteError``), else
+    ``PATH: REASON``."""
+    if isinstance(exc, record.WriteError) or exc.filename is None:
+        return str(exc)
+    return f"{exc.filename}: {exc.strerror}"
 
 
 def _scenario(args: argparse.Namespace) -> Scenario:
@@ -97,14 +125,21 @@ def cmd_run(args: argparse.Namespace) -> int:
     # imports matplotlib while the run goes on, then draws the plots (epivs_mj.outputs.plot_worker)
     plotter = None if args.no_plots else plot_worker.start()
     try:
-        metrics, signum = _run(scn, out, args)
+        r, signum, error = _run(scn, out, args)
     except BaseException:
         if plotter is not None:
             plotter.close(wait_s=0.0)
         raise
-    if not args.no_plots and metrics["steps"] > 0:
-        plot_worker.plots_of(out, tuple(args.plot_format or ["png"]), plotter)
-    elif plotter is not None:  # the run ended before its first period: nothing to draw
+    metrics, notes = r.metrics, list(r.unwritten)
+    if metrics is None:  # scenario.toml or log.csv could not be written: no run
+        if plotter is not None:
+            plotter.close(wait_s=0.0)
+        print(f"epivs-mj: error: {error}", file=sys.stderr)
+        return EXIT_NOT_CONVERGED
+    recorded = error is None and metrics["stop_reason"] != "write_failed"
+    if not args.no_plots and metrics["steps"] > 0 and recorded:
+        notes.append(_plots(out, args, plotter))
+    elif plotter is not None:  # nothing to draw: no period, or the records failed
         plotter.close(wait_s=0.0)
     if metrics["stop_reason"] in ("too_few_features", "aligned_start", "degenerate_geometry") and \
             metrics["steps"] == 0:  # the start itself is unusable: bad input
@@ -115,10 +150,22 @@ def cmd_run(args: argparse.Namespace) -> int:
         print(f"{scn.name}: {metrics['stop_reason']} after {metrics['sim_time_s']:.2f} s sim, "
               f"position error {fe['position_m'] * 100:.2f} cm, heading error "
               f"{fe['heading_deg']:.3f} deg, wall {time.perf_counter() - t0:.2f} s -> {out}")
+    for line in metrics["notes"]:  # what the law says of this run (e.g. a T_s it cannot keep)
+        print(f"epivs-mj: note: {line}", file=sys.stderr)
+    for line in metrics["faults"]["incidents"]:  # machine faults the run mended (a render worker)
+        print(f"epivs-mj: {line}", file=sys.stderr)
     if metrics["stop_reason"] == "error":
         print(f"epivs-mj: run failed: {metrics['message']}", file=sys.stderr)
+    if metrics["stop_reason"] == "write_failed":  # log.csv or timing.csv: kept to their last row
+        print(f"epivs-mj: error: {metrics['message']}", file=sys.stderr)
+    if error is not None:  # metrics.json
+        print(f"epivs-mj: error: {error}", file=sys.stderr)
+    for line in filter(None, notes):  # the video, the plots
+        print(f"epivs-mj: {line}", file=sys.stderr)
     if signum is not None:
         return 128 + signum
+    if error is not None:
+        return EXIT_NOT_CONVERGED
     return EXIT_CONVERGED if metrics["converged"] else EXIT_NOT_CONVERGED
 
 
@@ -138,6 +185,9 @@ def cmd_teach(args: argparse.Namespace) -> int:
     except TeachError as exc:
         print(f"epivs-mj: teach failed: {exc}", file=sys.stderr)
         return EXIT_NOT_CONVERGED
+    except OSError as exc:  # keys.json or a key image: a full disk, a read-only folder
+        print(f"epivs-mj: error: {_os_line(exc)}", file=sys.stderr)
+        return EXIT_NOT_CONVERGED
     print(f"{scn.name}: {len(route.keys)} keys over {len(route.path)} taught poses, wall "
           f"{time.perf_counter() - t0:.2f} s -> {out / 'keys.json'}")
     return 0
@@ -147,7 +197,11 @@ def cmd_plot(args: argparse.Namespace) -> int:
     run_dir = Path(args.run_dir)
     if not (run_dir / "log.csv").is_file():
         raise BadInput(f"{run_dir}: no log.csv in this folder")
-    files = plot_worker.plots_of(run_dir, tuple(args.plot_format or ["png"]), plot_worker.start())
+    try:
+        files = plot_worker.plots_of(run_dir, tuple(args.plot_format or ["png"]), plot_worker.start())
+    except OSError as exc:
+        print(f"epivs-mj: error: {_os_line(exc)}", file=sys.stderr)
+        return EXIT_NOT_CONVERGED
     print(f"{len(files)} plots in {run_dir / 'plots'}")
     return 0
 

@@ -13,7 +13,7 @@ from conftest import SCENARIOS
 
 from epivs_mj.cli import main as cli_main
 from epivs_mj.config import scenario
-from epivs_mj.outputs import plot_worker
+from epivs_mj.outputs import plot_worker, record
 from epivs_mj.outputs.plots import PLOT_NAMES
 from epivs_mj.run import loop
 
@@ -77,15 +77,58 @@ def test_a_dead_worker_means_plots_drawn_here(run_dir: Path, tmp_path: Path,
     assert all(p.is_file() for p in _expected(run))
 
 
-def test_a_worker_error_is_reported_not_raised(tmp_path: Path, capsys: pytest.CaptureFixture[str]) -> None:
+def test_a_figure_not_written_is_named_once_not_drawn_again(tmp_path: Path,
+                                                           capfd: pytest.CaptureFixture[str]) -> None:
+    """A write failure in the worker (here plots/ is a file) comes back as one WriteError naming
+    the path: not drawn again in this process, and no traceback from the worker."""
     (tmp_path / "plots").write_text("a file where the folder goes")
     worker = plot_worker.PlotWorker()
     try:
-        assert worker.draw(tmp_path) is None  # drawn in-process instead (which raises here)
+        with pytest.raises(record.WriteError) as err:
+            plot_worker.plots_of(tmp_path, ("png",), worker)
     finally:
         worker.close()
-    assert "plot worker: FileExistsError" in capsys.readouterr().err
+    assert str(err.value) == f"cannot write {tmp_path / 'plots'}: File exists"
     assert worker._proc.poll() == 0
+    assert capfd.readouterr().err == ""  # neither "drawing in this process" nor a traceback
+
+
+def test_a_worker_error_is_reported_not_raised(tmp_path: Path, capsys: pytest.CaptureFixture[str]) -> None:
+    worker = plot_worker.PlotWorker()
+    try:  # a format matplotlib does not know: not a write failure, so drawn here (which raises)
+        assert worker.draw(tmp_path, ("bogus",)) is None
+    finally:
+        worker.close()
+    assert "plot worker: ValueError" in capsys.readouterr().err
+    assert worker._proc.poll() == 0
+
+
+@pytest.mark.parametrize("jobs", [1, 2])
+def test_a_figure_that_fails_to_write_is_removed_and_named(run_dir: Path, tmp_path: Path, jobs: int,
+                                                           monkeypatch: pytest.MonkeyPatch,
+                                                           capfd: pytest.CaptureFixture[str]) -> None:
+    """EIO while one figure is saved (in this process or its fork): that figure's torn file is
+    removed, the error names it, the figures drawn before stay, and no process prints a traceback."""
+    import errno
+
+    from matplotlib.figure import Figure
+
+    run = _copy(run_dir, tmp_path / "r")
+    bad = run / "plots" / "state.png"
+    save = Figure.savefig
+
+    def savefig(self, path, *a, **kw):
+        if Path(path) == bad:
+            Path(path).write_bytes(b"\x89PNG torn")
+            raise OSError(errno.EIO, os.strerror(errno.EIO))
+        return save(self, path, *a, **kw)
+
+    monkeypatch.setattr(Figure, "savefig", savefig)
+    with pytest.raises(record.WriteError) as err:
+        plot_worker.draw_split(run, ("png",), jobs=jobs)
+    assert str(err.value) == f"cannot write {bad}: Input/output error"
+    assert not bad.exists()
+    assert "Traceback" not in capfd.readouterr().err
 
 
 def test_no_worker_where_matplotlib_is_imported_or_switched_off(monkeypatch: pytest.MonkeyPatch) -> None:

@@ -53,14 +53,17 @@ def write(route: Route, folder: Path, scn=None) -> Path:
     phi_deg, kept for evaluation only; the taught path) and ``folder/key_NNN.png``."""
     import cv2
 
-    folder.mkdir(parents=True, exist_ok=True)
+    try:
+        folder.mkdir(parents=True, exist_ok=True)
+    except OSError as exc:
+        raise record.write_error(exc, folder) from None
     entries = []
     for k in route.keys:
         name = ""
         if k.image is not None:
-            name = f"key_{k.index:03d}.png"
-            if not cv2.imwrite(str(folder / name), cv2.cvtColor(k.image, cv2.COLOR_RGB2BGR)):
-                raise OSError(f"cannot write {folder / name}")
+            name = f"key_{k.index:03d}.png"  # imwrite's bytes; a failure named (record.WriteError)
+            _, png = cv2.imencode(".png", cv2.cvtColor(k.image, cv2.COLOR_RGB2BGR))
+            record.write_atomic(folder / name, png.tobytes())
         entries.append({"index": k.index, "image": name, **_pose_dict(k.pose),
                         "odometry_m": k.odometry_m})
     doc = {"start": _pose_dict(route.start), "keys": entries,

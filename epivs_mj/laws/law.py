@@ -32,6 +32,10 @@ class Law(Protocol):
     #: A law over several targets: the current target, not the last, is reached this period; the
     #: run moves on to the next (``route.course``). Never true for a law of one target.
     reached: bool = False
+    #: One-line notes for the user about this run's law, e.g. a T_s its references cannot keep
+    #: (printed on stderr by the command and kept in metrics.json ``notes``). A law that has any
+    #: gives itself a list of its own.
+    notes: tuple[str, ...] | list[str] = ()
 
     def reset(self, e13: float, e31: float, first: Reading) -> None:
         """Start a run: constant epipoles e13, e31 (I1-I3) and the first reading (at C1)."""

@@ -14,8 +14,12 @@ process while this process waits for the run (a deadlock).
 
 Robustness: the run's records are written before the worker is asked for anything, and ``draw``
 never raises for the worker's sake: a worker that died, failed or timed out is stopped and
-``draw`` returns None, so that the caller draws in-process (:func:`plots_of`). The worker ignores
-SIGINT (the run's own handler decides) and leaves when its stdin closes (its parent is gone).
+``draw`` returns None, so that the caller draws in-process (:func:`plots_of`). A figure that cannot
+be written (a full disk, an I/O error, a vanished folder) is not drawn again: its file is removed,
+and the worker says so in its one reply line (never a traceback on its stderr), ``draw`` raising
+``record.WriteError`` as drawing in-process would (and the ``OSError`` of a run file it could not
+read, ``FileNotFoundError`` where the run folder vanished). The worker ignores SIGINT (the run's own
+handler decides) and leaves when its stdin closes (its parent is gone).
 """
 
 from __future__ import annotations
@@ -29,6 +33,8 @@ import sys
 import time
 import traceback
 from pathlib import Path
+
+from epivs_mj.outputs import record
 
 #: Seconds ``draw`` waits for the figures (the import included) before it draws in-process.
 DRAW_TIMEOUT_S = 120.0
@@ -46,19 +52,32 @@ def draw_split(run_dir: Path, formats: tuple[str, ...] = ("png",), jobs: int = J
                blanks: dict | None = None) -> list[Path]:
     """``make_plots`` in ``jobs`` processes (this one and ``jobs - 1`` forks), into the figures
     of ``blanks`` (``plots.blank_figures``) while they last; the figures of a fork that failed are
-    drawn here. Only for a process without threads (a fork copies one)."""
+    drawn here. Only for a process without threads (a fork copies one). A figure that cannot be
+    written raises ``record.WriteError`` (its files removed), the figures drawn before kept."""
     from epivs_mj.outputs.plots import RunLog, draw_figure, figure_specs
 
     r = RunLog(Path(run_dir))
     out = r.dir / "plots"
-    out.mkdir(parents=True, exist_ok=True)
+    try:
+        out.mkdir(exist_ok=True)  # not its parents: a run folder that vanished stays gone
+    except OSError as exc:
+        raise record.write_error(exc, out) from None
     specs = figure_specs(r)
     paths = [out / f"{s.name}.{fmt.lstrip('.')}" for s in specs for fmt in formats]
     blanks = blanks or {}
 
     def draw(i: int) -> None:
         pool = blanks.get((specs[i].nrows, specs[i].height))
-        draw_figure(r, specs[i], formats, out, pool.pop() if pool else None)
+        try:
+            draw_figure(r, specs[i], formats, out, pool.pop() if pool else None)
+        except OSError as exc:  # no torn figure left: its files go, the error names the first
+            mine = paths[i * len(formats):(i + 1) * len(formats)]
+            for p in mine:
+                try:
+                    p.unlink(missing_ok=True)
+                except OSError:
+                    pass
+            raise record.write_error(exc, exc.filename or mine[0]) from None
 
     if jobs < 2 or not hasattr(os, "fork"):
         for i in range(len(specs)):
@@ -83,6 +102,8 @@ def draw_split(run_dir: Path, formats: tuple[str, ...] = ("png",), jobs: int = J
             try:
                 share()
                 code = 0
+            except OSError:  # a figure not written: the worker's own attempt says why, once
+                pass
             except BaseException:  # the worker draws this fork's figures again
                 traceback.print_exc()
             finally:
@@ -113,7 +134,9 @@ def _renice(value: int) -> None:
 
 def main() -> None:
     """The worker: import matplotlib, then one JSON line ``{"draw": DIR, "formats": [...]}`` in,
-    one line ``{"done": [paths]}`` or ``{"error": "Kind: text"}`` out, until stdin closes."""
+    one line ``{"done": [paths]}``, ``{"error": "Kind: text"}`` or, for a file that could not be
+    written or read, ``{"error": ..., "os": [errno, strerror, path, written]}`` out, until stdin
+    closes."""
     signal.signal(signal.SIGINT, signal.SIG_IGN)
     base = os.getpriority(os.PRIO_PROCESS, 0)
     os.nice(NICE)  # the run comes first; the import takes the time its processes leave
@@ -135,6 +158,9 @@ def main() -> None:
             _renice(base)
             paths = draw_split(Path(msg["draw"]), tuple(msg["formats"]), blanks=blanks)
             answer = {"done": [str(p) for p in paths]}
+        except OSError as exc:  # a figure not written, or a run file not read: no second try
+            answer = {"error": str(exc), "os": [exc.errno, exc.strerror or str(exc), exc.filename,
+                                               isinstance(exc, record.WriteError)]}
         except Exception as exc:  # noqa: BLE001
             answer = {"error": f"{type(exc).__name__}: {exc}"}
         reply.write(json.dumps(answer) + "\n")
@@ -157,7 +183,9 @@ class PlotWorker:
 
     def draw(self, run_dir: Path, formats: tuple[str, ...] = ("png",),
              timeout: float = DRAW_TIMEOUT_S) -> list[Path] | None:
-        """The figures of ``run_dir`` drawn by the worker; None (worker stopped) when it could not."""
+        """The figures of ``run_dir`` drawn by the worker; None (worker stopped) when it could not;
+        ``record.WriteError`` (worker stopped) when a figure could not be written, an ``OSError``
+        when a file of the run could not be read."""
         try:
             self._proc.stdin.write(json.dumps({"draw": str(run_dir), "formats": list(formats)}).encode()
                                    + b"\n")
@@ -169,6 +197,10 @@ class PlotWorker:
             answer = json.loads(self._proc.stdout.readline() or b'{"error": "died"}')
         except (OSError, ValueError) as exc:
             answer = {"error": str(exc)}
+        if "os" in answer:  # drawing again here would fail as it did
+            self.close()
+            code, text, path, written = answer["os"]
+            raise (record.WriteError if written else OSError)(code, text, path)
         if "done" not in answer:
             print(f"epivs-mj: plot worker: {answer['error']}; drawing in this process", file=sys.stderr)
             self.close()
@@ -209,7 +241,7 @@ def start() -> PlotWorker | None:
 
 def plots_of(run_dir: Path, formats: tuple[str, ...], worker: PlotWorker | None) -> list[Path]:
     """The run's figures: by ``worker`` when there is one and it can, else in this process. The
-    worker is stopped either way."""
+    worker is stopped either way. ``record.WriteError`` when a figure cannot be written."""
     if worker is not None:
         try:
             paths = worker.draw(run_dir, formats)
@@ -217,6 +249,4 @@ def plots_of(run_dir: Path, formats: tuple[str, ...], worker: PlotWorker | None)
             worker.close()
         if paths is not None:
             return paths
-    from epivs_mj.outputs.plots import make_plots
-
-    return make_plots(run_dir, formats)
+    return draw_split(run_dir, formats, jobs=1)  # make_plots, its write failures named

@@ -1,14 +1,22 @@
 """Run records: ``log.csv`` written and flushed as the run goes, files replaced atomically.
 
 The column list is a public contract (see docs/scenarios.md); columns are only ever added.
+
+A write that fails (a full disk, an I/O error, a read-only or vanished folder) raises
+:class:`WriteError`, an ``OSError`` whose text is one line, ``cannot write PATH: REASON``. What was
+written before stays readable: a :class:`LogWriter` writes whole rows or none (it truncates its
+file back to the last whole row and writes nothing more), and :func:`write_atomic` leaves the
+complete file or none (never a torn one, nor its temporary).
 """
 
 from __future__ import annotations
 
+import errno
 import json
 import math
 import os
 import secrets
+from collections.abc import Callable
 from pathlib import Path
 from typing import Any
 
@@ -32,29 +40,143 @@ def fmt(value: Any) -> str:
     return "" if value is None else str(value)
 
 
+class WriteError(OSError):
+    """A file that could not be written: ``errno``, ``strerror`` and ``filename`` (the path meant,
+    never a temporary); its text is one line, ``cannot write PATH: REASON``."""
+
+    def __str__(self) -> str:
+        return f"cannot write {self.filename}: {self.strerror}"
+
+
+def write_error(exc: OSError, path: Path | str) -> WriteError:
+    """``exc``, raised while writing ``path``, as a :class:`WriteError` naming ``path``."""
+    if isinstance(exc, WriteError):
+        return exc
+    return WriteError(exc.errno, exc.strerror or str(exc), str(path))
+
+
+def _write_all(fd: int, data: bytes) -> int:
+    """Write ``data`` to ``fd``; the bytes written. An ``OSError`` carries them as ``written``."""
+    view, done = memoryview(data), 0
+    try:
+        while done < len(data):
+            done += os.write(fd, view[done:])
+    except OSError as exc:
+        exc.written = done
+        raise
+    return done
+
+
 class LogWriter:
-    """Appends rows to a CSV file (``log.csv`` by default); flushes every ``flush_every`` rows."""
+    """Appends rows to a CSV file (``log.csv`` by default); writes them every ``flush_every`` rows.
+
+    Rows are written whole or not at all: a write that fails truncates the file back to the end
+    of the last whole row on it, closes it and raises :class:`WriteError`; the writer then writes
+    nothing more (``write`` and ``close`` do nothing, ``failed`` holds the error). A file removed
+    while the run writes it (its folder deleted) fails so too, at the next write.
+    """
 
     def __init__(self, path: Path, columns: tuple[str, ...] = COLUMNS, flush_every: int = 50):
         self.path = path
         self.columns = columns
-        self._f = open(path, "w", buffering=1 << 16)
-        self._f.write(",".join(columns) + "\n")
+        self.failed: WriteError | None = None
+        try:
+            self._fd = os.open(path, os.O_WRONLY | os.O_CREAT | os.O_TRUNC, 0o666)
+        except OSError as exc:
+            raise write_error(exc, path) from None
+        self._rows = [",".join(columns) + "\n"]  # not yet written
+        self._offset = 0  # the file's size: whole rows only
         self._n = 0
         self._flush_every = flush_every
 
     def write(self, row: dict) -> None:
+        if self._fd < 0:  # failed (or closed): nothing more
+            return
         get = row.get
-        self._f.write(",".join([fmt(get(c)) for c in self.columns]) + "\n")
+        self._rows.append(",".join([fmt(get(c)) for c in self.columns]) + "\n")
         self._n += 1
         if self._n % self._flush_every == 0:
-            self._f.flush()
+            self.flush()
+
+    def flush(self) -> None:
+        """Write the rows not yet written."""
+        if self._fd < 0 or not self._rows:
+            return
+        rows, self._rows = self._rows, []
+        data = "".join(rows).encode()
+        try:
+            self._offset += _write_all(self._fd, data)
+            if os.fstat(self._fd).st_nlink == 0:  # removed (its folder deleted): writes go nowhere
+                raise FileNotFoundError(errno.ENOENT, os.strerror(errno.ENOENT))
+        except OSError as exc:
+            self._fail(exc, rows, getattr(exc, "written", 0))
+
+    def _fail(self, exc: OSError, rows: list[str], written: int) -> None:
+        """Truncate the file to the whole ``rows`` of the ``written`` bytes, close it and raise."""
+        keep = self._offset
+        for r in rows:
+            n = len(r.encode())
+            if written < n:
+                break
+            keep, written = keep + n, written - n
+        try:
+            os.ftruncate(self._fd, keep)  # frees blocks: works on a full disk
+        except OSError:
+            pass
+        self._close_fd()
+        self.failed = write_error(exc, self.path)
+        raise self.failed from None
+
+    def _close_fd(self) -> None:
+        fd, self._fd = self._fd, -1
+        try:
+            os.close(fd)
+        except OSError:
+            pass
 
     def close(self) -> None:
-        if not self._f.closed:
-            self._f.flush()
-            os.fsync(self._f.fileno())
-            self._f.close()
+        """Write what is left, sync and close; safe to call again (or after a failure)."""
+        if self._fd < 0:
+            return
+        self.flush()
+        try:
+            os.fsync(self._fd)
+            os.close(self._fd)
+            self._fd = -1
+        except OSError as exc:
+            self._close_fd()
+            self.failed = write_error(exc, self.path)
+            raise self.failed from None
+
+
+def open_run(out: Path, scenario: str, columns: tuple[str, ...],
+             writer: type[LogWriter] = LogWriter) -> tuple[LogWriter, LogWriter]:
+    """A run's records: its folder ``out``, ``scenario.toml`` (the text ``scenario``), and the
+    ``writer`` of log.csv (``columns``) and of timing.csv. :class:`WriteError` (nothing left
+    open) when one of them cannot be written."""
+    try:
+        out.mkdir(parents=True, exist_ok=True)
+    except OSError as exc:
+        raise write_error(exc, out) from None
+    write_atomic(out / "scenario.toml", scenario)
+    log = writer(out / "log.csv", columns)
+    try:
+        return log, writer(out / "timing.csv", TIMING_COLUMNS)
+    except BaseException:
+        log.close()
+        raise
+
+
+def close_all(*closers: Callable[[], object]) -> WriteError | None:
+    """Call each of ``closers`` (a writer's ``close``), whether or not one before failed; the first
+    :class:`WriteError` they raised, None if none did."""
+    first = None
+    for close in closers:
+        try:
+            close()
+        except WriteError as exc:
+            first = first or exc
+    return first
 
 
 def _create_temp(path: Path) -> tuple[int, str]:
@@ -69,20 +191,29 @@ def _create_temp(path: Path) -> tuple[int, str]:
     raise FileExistsError(f"{path.parent}: no free temporary name")  # pragma: no cover
 
 
-def write_atomic(path: Path, text: str) -> None:
-    """Write ``text`` to ``path`` through a temporary file and a rename: never a torn file."""
+def write_atomic(path: Path, text: str | bytes) -> None:
+    """Write ``text`` to ``path`` through a temporary file, fsync and a rename: the whole file or
+    none, never a torn one; the temporary is removed when it fails (:class:`WriteError`)."""
     path = Path(path)
-    fd, tmp = _create_temp(path)
+    data = text.encode() if isinstance(text, str) else text
+    tmp = None
     try:
-        with os.fdopen(fd, "w") as f:
-            f.write(text)
-            f.flush()
-            os.fsync(f.fileno())
+        fd, tmp = _create_temp(path)
+        try:
+            _write_all(fd, data)
+            os.fsync(fd)
+        finally:
+            os.close(fd)
         os.replace(tmp, path)
-    except BaseException:
-        if os.path.exists(tmp):
-            os.unlink(tmp)
-        raise
+        tmp = None
+    except OSError as exc:
+        raise write_error(exc, path) from None
+    finally:
+        if tmp is not None:
+            try:
+                os.unlink(tmp)
+            except OSError:
+                pass
 
 
 def write_json(path: Path, data: dict) -> None:

@@ -22,11 +22,12 @@ epipole tags white on a box of their line's colour; all text is wrapped to the w
 (``wrap``, by the text's measured width) and the strip's text shrinks rather than overflow. Only
 the kinematic top view's tick numbers and axis names are plain dark text, on its light panel.
 
-Frames are 1280 x 592 (even, multiples of 8), written with imageio-ffmpeg (libx264, yuv420p,
-``+faststart``), which plays in any browser; OpenCV's wheels cannot write H.264. The file is
-written as ``video.part.mp4`` and renamed when the writer is closed, which the loop does however
+Frames are 1280 x 592 (even, multiples of 8), written by imageio-ffmpeg's ffmpeg (libx264,
+yuv420p, ``+faststart``), which plays in any browser; OpenCV's wheels cannot write H.264. The file
+is written as ``video.part.mp4`` and renamed when the writer is closed, which the loop does however
 the run ends, so ``video.mp4`` is always a finished file; a run that ended before its first
-control period leaves none.
+control period leaves none. A video that cannot be written (a full disk: ffmpeg fails) is no
+file at all, and ``close`` raises ``record.WriteError`` naming it and ffmpeg's reason.
 
 The panels are drawn by ``onboard_panel``, ``tracking_panel`` and ``top_view``, the strip by
 ``status_strip``, all text by ``frame_text``; ``frame_layout`` holds the sizes and colours. This
@@ -35,6 +36,11 @@ module composes the frames and writes them.
 
 from __future__ import annotations
 
+import errno
+import os
+import subprocess
+import threading
+from fractions import Fraction
 from pathlib import Path
 
 import numpy as np
@@ -42,16 +48,23 @@ import numpy as np
 from epivs_mj.geometry import TARGET, Camera, Pose
 from epivs_mj.outputs.frame_layout import FRAME_SIZE, INSET_H, INSET_TITLE_H, INSET_W, PANEL_H, PANEL_W
 from epivs_mj.outputs.onboard_panel import KeyThumb, key_thumbnail, onboard_panel
+from epivs_mj.outputs.record import WriteError
 from epivs_mj.outputs.status_strip import status_strip
 from epivs_mj.outputs.top_view import View, follow, inset_map, top_view
 from epivs_mj.outputs.tracking_panel import CAMERA, tracking_panel
+
+#: Reasons ffmpeg may give for a file it could not write, as ``os.strerror`` words them.
+_WRITE_ERRNOS = (errno.ENOSPC, errno.EDQUOT, errno.EIO, errno.EROFS, errno.EACCES, errno.ENOENT,
+                 errno.EFBIG)
 
 
 class VideoWriter:
     """Appends RGB frames of one size to an H.264 / yuv420p MP4 at ``fps``.
 
-    Opens ffmpeg on the first frame; writes ``<stem>.part.mp4`` beside ``path`` and renames it to
-    ``path`` on ``close``. No frame, no file (an older file at ``path`` is removed at once).
+    Starts ffmpeg on the first frame; writes ``<stem>.part.mp4`` beside ``path`` and renames it to
+    ``path`` on ``close``. No frame, no file (an older file at ``path`` is removed at once). When
+    ffmpeg fails (a full disk), the frames after are dropped, the part file is removed and
+    ``close`` raises ``WriteError``: never a torn ``path``, never ffmpeg's own lines on stderr.
     """
 
     def __init__(self, path: Path | str, fps: float):
@@ -59,27 +72,85 @@ class VideoWriter:
         self.part = self.path.with_name(self.path.stem + ".part" + self.path.suffix)
         self.fps = float(fps)
         self.frames = 0
-        self._w = None
+        self.failed: WriteError | None = None
+        self._told = False  # ``failed`` raised by ``close``
+        self._p: subprocess.Popen | None = None
+        self._log = bytearray()  # the end of ffmpeg's stderr
         for p in (self.path, self.part):
             p.unlink(missing_ok=True)
 
-    def add(self, frame: np.ndarray) -> None:
-        if self._w is None:
-            import imageio.v2 as imageio
+    def _start(self, frame: np.ndarray) -> None:
+        """ffmpeg, as imageio-ffmpeg's ``write_frames`` runs it, its stderr read here."""
+        import imageio_ffmpeg
 
-            self._w = imageio.get_writer(
-                str(self.part), format="FFMPEG", fps=self.fps, codec="libx264", pixelformat="yuv420p",
-                macro_block_size=8, quality=7, ffmpeg_log_level="error",
-                output_params=["-preset", "veryfast", "-movflags", "+faststart"])
-        self._w.append_data(frame)
+        h, w = frame.shape[:2]
+        cmd = [imageio_ffmpeg.get_ffmpeg_exe(), "-y", "-f", "rawvideo", "-vcodec", "rawvideo",
+               "-s", f"{w}x{h}", "-pix_fmt", "rgb24", "-r", str(Fraction(self.fps).limit_denominator()),
+               "-i", "-", "-an", "-vcodec", "libx264", "-pix_fmt", "yuv420p", "-crf", "15",
+               "-v", "error", "-preset", "veryfast", "-movflags", "+faststart", str(self.part)]
+        self._p = subprocess.Popen(cmd, stdin=subprocess.PIPE, stdout=subprocess.DEVNULL,
+                                   stderr=subprocess.PIPE, start_new_session=True)  # no SIGINT
+        self._reader = threading.Thread(target=self._drain, args=(self._p.stderr,), daemon=True)
+        self._reader.start()
+
+    def _drain(self, pipe) -> None:
+        for line in pipe:
+            self._log = (self._log + line)[-4096:]
+
+    def add(self, frame: np.ndarray) -> None:
+        if self.failed is not None:
+            return
+        try:
+            if self._p is None:
+                self._start(frame)
+            self._p.stdin.write(np.ascontiguousarray(frame, np.uint8).data)
+        except OSError as exc:  # ffmpeg gone (its file failed), or never started
+            self._finish(exc)
+            return
         self.frames += 1
 
+    def _finish(self, exc: OSError | None = None) -> None:
+        """Wait for ffmpeg; rename the part file, or remove it and set ``failed`` when ffmpeg (or
+        ``exc``) failed."""
+        p, self._p = self._p, None
+        code = 0
+        if p is not None:
+            try:
+                p.stdin.close()
+            except OSError:
+                pass
+            code = p.wait()
+            self._reader.join()
+        if exc is None and code == 0:
+            try:
+                self.part.replace(self.path)
+                return
+            except OSError as err:
+                exc = err
+        self.part.unlink(missing_ok=True)
+        self.failed = WriteError(*self._reason(code, exc), str(self.path))
+
+    def _reason(self, code: int, exc: OSError | None) -> tuple[int | None, str]:
+        """(errno, text) of a failure: the system's reason in ffmpeg's words, else its last line."""
+        text = self._log.decode(errors="replace")
+        for e in _WRITE_ERRNOS:
+            if os.strerror(e) in text:
+                return e, os.strerror(e)
+        lines = [ln.strip() for ln in text.splitlines() if ln.strip()]
+        if lines:
+            return None, lines[-1]
+        if code:
+            return None, f"ffmpeg exited with code {code}"
+        return exc.errno, exc.strerror or str(exc)
+
     def close(self) -> int:
-        """Finish the file; the number of frames written. Safe to call twice."""
-        if self._w is not None:
-            self._w.close()
-            self._w = None
-            self.part.replace(self.path)
+        """Finish the file; the number of frames written. Raises ``WriteError`` once when the
+        video could not be written. Safe to call twice."""
+        if self._p is not None:
+            self._finish()
+        if self.failed is not None and not self._told:
+            self._told = True
+            raise self.failed
         return self.frames
 
 
@@ -124,6 +195,8 @@ class RunVideo:
         Each frame is written when the next one comes, or by ``close``, which can add the way the
         run ended to the last one's strip.
         """
+        if self.writer.failed is not None:  # the file failed: no frame is kept, none is drawn
+            return
         if self._pending is not None:
             self.writer.add(self._frame)
         self.path.append((pose.x, pose.z))
@@ -135,7 +208,8 @@ class RunVideo:
 
     def close(self, ending: str = "") -> int:
         """Write the last frame, its strip naming ``ending`` (how the run ended) if given, and
-        finish ``video.mp4``; the number of frames. Safe to call twice."""
+        finish ``video.mp4``; the number of frames. Safe to call twice. ``record.WriteError`` (no
+        file) when the video could not be written."""
         if self._pending is not None:
             if ending:
                 self._frame[PANEL_H:] = self._strip(*self._pending, ending=ending)

@@ -6,9 +6,10 @@ of ``log.csv``; a last row holds the final state. The run ends with one of ``STO
 ``converged`` (the law's stop condition), ``timeout``, ``aligned_start``, ``too_few_features``,
 ``lost_features``, ``degenerate_geometry``, ``invalid_epipole``, ``left_workspace``,
 ``physics_warning``, ``diverged`` (moving away from the target, ``limits.diverge_*``),
-``interrupted``, ``error``, ``lost_key`` and ``teach_failed`` (route runs), or
+``interrupted``, ``error``, ``lost_key`` and ``teach_failed`` (route runs),
 ``stopped_short`` (the law's stop condition met while the current image is still far from the
-target image, see ``controller.stop_image_px``).
+target image, see ``controller.stop_image_px``), or ``write_failed`` (log.csv or timing.csv could
+not be written: a full disk, an I/O error; its message names the file and the error).
 
 The loop drives a course (``epivs_mj.route.course``): its targets in order under its law. The
 target of each period is the course's current one (the guards measure from it); the law says when
@@ -34,6 +35,7 @@ from epivs_mj.config.scenario import Scenario, dumps
 from epivs_mj.geometry import Pose
 from epivs_mj.laws import needs_of
 from epivs_mj.laws.command import Command
+from epivs_mj.laws.law import Law
 from epivs_mj.laws.smc import AlignedStartError
 from epivs_mj.outputs import record
 from epivs_mj.route.course import Course, course_of, log_columns
@@ -51,7 +53,8 @@ if TYPE_CHECKING:
 #: Every ``stop_reason`` a run can end with (docs/scenarios.md, "Stop reasons").
 STOP_REASONS = ("converged", "timeout", "aligned_start", "too_few_features", "lost_features",
                 "degenerate_geometry", "invalid_epipole", "left_workspace", "physics_warning",
-                "diverged", "interrupted", "error", "lost_key", "teach_failed", "stopped_short")
+                "diverged", "interrupted", "error", "lost_key", "teach_failed", "stopped_short",
+                "write_failed", "worker_lost")
 
 #: Consecutive periods without a usable epipole before the run stops with ``invalid_epipole``.
 MAX_HOLD_S = 1.0
@@ -145,18 +148,26 @@ class Run:
         self.progress = progress
         self.video_path, self.video_fps = video, video_fps  # epivs_mj.outputs.video.RunVideo, if wanted
         self.video = None
+        self.unwritten: list[str] = []  # what the run could not write without failing (the video)
+        self.metrics: dict | None = None
         self.sensing: Sensing | None = None
+        self._law: Law | None = None
         self._worker: RenderWorker | None | str = "auto"
         self.rows = 0
 
     def execute(self) -> dict:
+        """Run the scenario; its metrics (also ``self.metrics``, and metrics.json). ``record.WriteError``
+        where scenario.toml, log.csv or timing.csv cannot be opened or metrics.json written; log.csv
+        failing mid-run ends it ``write_failed``; a video not written is named in ``self.unwritten``."""
         scn = self.scn
         wall0 = time.perf_counter()
-        self.out.mkdir(parents=True, exist_ok=True)
-        record.write_atomic(self.out / "scenario.toml", dumps(scn))
-        columns = record.COLUMNS + log_columns(scn)
-        log = self.log_writer(self.out / "log.csv", columns)
-        self._timing = self.log_writer(self.out / "timing.csv", record.TIMING_COLUMNS)
+        try:
+            log, self._timing = record.open_run(self.out, dumps(scn), record.COLUMNS + log_columns(scn),
+                                                self.log_writer)
+        except BaseException:
+            if self._given_worker not in (None, "auto"):  # the run closes the worker it was given
+                self._given_worker.close()
+            raise
         stats = Stats()
         plant = None
         reason, message = "error", ""
@@ -168,6 +179,8 @@ class Run:
             rng = np.random.default_rng(scn.seed)
             plant = self.plant_factory(scn)
             reason, message = self._loop(plant, rng, log, stats)
+        except record.WriteError as exc:  # log.csv, timing.csv, a route's keys: the disk refused
+            reason, message = "write_failed", str(exc)
         except SensingFailure as exc:
             reason, message = exc.reason, str(exc)
         except AlignedStartError as exc:
@@ -180,12 +193,15 @@ class Run:
             first = (str(exc).strip().splitlines() or [""])[0]  # one line (OpenCV's span several)
             reason, message = "error", f"{type(exc).__name__}: {first}"
         finally:
-            if plant is not None and self.rows > 0:
-                self._final_row(log, plant, stats)
-            log.close()
-            self._timing.close()
+            final = plant is not None and self.rows > 0
+            failed = record.close_all(lambda: final and self._final_row(log, plant, stats),
+                                      log.close, self._timing.close)  # a failed writer is silent
+            if failed is not None and reason != "write_failed":
+                reason, message = "write_failed", f"{failed} (after the run ended: {reason})"
             if self.video is not None:  # however the run ended: the frames so far, a finished file
-                self.video.close(f"{reason}: {message}")
+                failed = record.close_all(lambda: self.video.close(f"{reason}: {message}"))
+                if failed is not None:  # not the run's outcome: said, not failed
+                    self.unwritten.append(f"video not written: {failed.filename}: {failed.strerror}")
             if hasattr(self.sensing, "close"):  # a render worker, when there is one
                 self.sensing.close()
             elif self._worker not in (None, "auto"):  # the run ended before its sensing took it
@@ -193,8 +209,18 @@ class Run:
             if plant is not None:
                 plant.close()
         metrics = stats.metrics(scn, reason, message, time.perf_counter() - wall0)
+        metrics["faults"] = self._faults()
+        metrics["notes"] = list(self._law.notes) if self._law is not None else []
+        self.metrics = metrics
         record.write_json(self.out / "metrics.json", metrics)
         return metrics
+
+    def _faults(self) -> dict:
+        """metrics.json's ``faults``: what went wrong in the machine during the run and was mended
+        (``Sensing.incidents``: one line each, e.g. a render worker that died and was replaced)."""
+        incidents = list(self.sensing.incidents) if self.sensing is not None else []
+        restarts = self.sensing.worker_restarts if self.sensing is not None else 0
+        return {"worker_restarts": restarts, "incidents": incidents}
 
     def _loop(self, plant: Plant, rng: np.random.Generator, log: record.LogWriter,
               stats: Stats) -> tuple[str, str]:
@@ -223,7 +249,7 @@ class Run:
 
             self.video = RunVideo(self.video_path, self.video_fps or scn.camera.rate_hz,
                                   scn.camera.camera, start, plant, sensing)
-        law = course.law
+        law = self._law = course.law
         sensing.needs = law.needs
         course.aim(0, sensing, self.video)
         try:

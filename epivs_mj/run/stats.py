@@ -81,6 +81,14 @@ class Stats:
             self.tv_w += abs(cmd.w - self._w_prev)
         self._w_prev = cmd.w
 
+    def timing(self, converged: bool) -> dict[str, float | None]:
+        """How long the law took: ``settle_s``, the time to its stop (None unless the run
+        converged); ``step1_s``, to the start of step 2 (None when step 2 never began); ``step2_s``,
+        from there to the stop."""
+        settle = self.sim_time if converged else None
+        step2 = settle - self.t_step2 if settle is not None and self.t_step2 is not None else None
+        return {"step1_s": self.t_step2, "step2_s": step2, "settle_s": settle}
+
     def metrics(self, scn: Scenario, reason: str, message: str, wall: float) -> dict:
         p, c = self.pose, self.course
         goal = c.targets[-1].pose if c is not None else TARGET  # None: ended before its course
@@ -108,6 +116,7 @@ class Stats:
             "e13": self.e13,
             "e31": self.e31,
             "t_step2_s": self.t_step2,
+            **self.timing(reason == "converged"),
             "t_e22ar_s": self.t_e22ar,
             "path_length_m": self.path,
             "path_ratio": self.path / d0 if d0 > 0.0 else None,

@@ -15,6 +15,10 @@ from epivs_mj.vision.measures import EPIPOLES_ONLY, scale_error, zoom_shift
 class ExactSensing:
     """Eqs. (3)-(5) at the true poses: alpha of the true camera, its principal point offset."""
 
+    #: Nothing of the machine can fail under an ideal sensing (``Sensing.incidents``).
+    incidents: tuple[str, ...] = ()
+    worker_restarts = 0
+
     def __init__(self, camera: Camera, noise_px: float = 0.0, rng: np.random.Generator | None = None,
                  points: np.ndarray | None = None):
         self.camera = camera

@@ -50,6 +50,10 @@ class PointsSensing:
         method: "8point" (the paper's), "ransac", "lmeds", "magsac" or "planar" (with alpha_e).
     """
 
+    #: Nothing of the machine can fail under an ideal sensing (``Sensing.incidents``).
+    incidents: tuple[str, ...] = ()
+    worker_restarts = 0
+
     def __init__(self, camera: Camera, points: np.ndarray, noise_px: float = 0.0,
                  rng: np.random.Generator | None = None, method: str = "8point",
                  min_points: int = 8, alpha_e: float = math.nan):

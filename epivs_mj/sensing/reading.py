@@ -131,6 +131,11 @@ class Sensing(Protocol):
     """
 
     needs: Needs
+    #: What went wrong in the machine and was mended (one line each, with the sim time), e.g. a
+    #: render worker that died and was replaced; the run reports them (metrics.json ``faults``).
+    incidents: list[str]
+    #: Render workers that died and were replaced during the run.
+    worker_restarts: int
 
     def start(self, c1: Pose) -> tuple[float, float]:
         """Take I3 at the target and I1 at ``c1``; return the constant epipoles (e13, e31)."""

@@ -14,6 +14,12 @@ plant. Only images are used: the true pose handed to ``measure`` is ignored.
   loop hands ``ahead`` the next frame's state before each ``measure``, which then reads the frame
   rendered meanwhile (``render_ms`` is the wait for it). The images, and so the numbers, are the
   same as rendered in-process.
+* a render worker that dies (``render_worker.RenderWorkerDied``: killed, e.g. by the OOM killer)
+  is replaced by a fresh one that renders the frames in flight again (``RenderWorker.replacement``),
+  at most ``MAX_RESTARTS`` times in a run; after that, or when no fresh one starts, frames are
+  rendered in this process. Either way the images are the same, so log.csv is too (no random draw
+  depends on it); each death leaves one line in ``incidents`` and a fresh worker counts in
+  ``worker_restarts`` (metrics.json's ``faults``).
 * ``camera.noise_px`` adds Gaussian noise to the corner positions fed to F (each image's points are
   drawn once: I1, I3 and I2ar when stored, I2 every period), not to the tracker's state.
 
@@ -45,9 +51,11 @@ from epivs_mj.vision.measures import EPIPOLES_ONLY, pnp_pose, scale_error
 from epivs_mj.vision.params import VisionParams
 from epivs_mj.vision.tracker import Tracker
 from epivs_mj.world import render_worker
-from epivs_mj.world.render_worker import RenderWorker
+from epivs_mj.world.render_worker import RenderWorker, RenderWorkerDied, RenderWorkerError
 
 NAN = math.nan
+#: Render workers started in a run to replace one that died; a further death renders in-process.
+MAX_RESTARTS = 3
 
 # OpenCV takes as many threads as Mesa's llvmpipe (LP_NUM_THREADS, which sweeps with several workers
 # set to 1; 2 otherwise): the stages run one after the other, and LK, corner detection and
@@ -118,6 +126,10 @@ class RenderedSensing:
         self._match = NAN
         self.needs = EPIPOLES_ONLY  # set by the loop from the law (``measures.Needs``)
         self.worker = render_worker.for_scenario(scn, plant.timestep) if worker == "auto" else worker
+        #: The control period (s) and the periods ``ahead`` has started: the sim time of the period
+        #: (the loop calls ``ahead`` once each, from t = 0), which ``incidents`` name.
+        self._period_s = round(1.0 / (scn.camera.rate_hz * plant.timestep)) * plant.timestep
+        self._periods = 0
         self._cv_threads = cv2.getNumThreads()
         if self.worker is not None:  # the worker renders on the other core (render_worker)
             cv2.setNumThreads(1)
@@ -128,6 +140,8 @@ class RenderedSensing:
         self._next: int | None = None  # and of the frame after it
         #: The target image I3 (RGB), when it is given (a route key) rather than rendered at C3.
         self.target_image: np.ndarray | None = None
+        self.incidents: list[str] = []  # ``Sensing.incidents``
+        self.worker_restarts = 0
 
     # -- helpers -----------------------------------------------------------------------------
 
@@ -159,19 +173,66 @@ class RenderedSensing:
 
     def _render(self) -> np.ndarray:
         """The onboard image of the plant's state now (in the worker, if there is one)."""
-        if self.worker is None:
-            return self.plant.render("onboard")
-        return self._painted(self.worker.render(self.plant.qpos()))
+        if self.worker is not None:
+            t = self._clock()
+            ticket = self._with_worker(lambda w: w.submit(self.plant.qpos()), t)
+            image = self._with_worker(lambda w: w.result(ticket), t)
+            if image is not None:
+                return self._painted(image)
+        return self.plant.render("onboard")
+
+    def _clock(self) -> float:
+        """The sim time of the loop's current period (0 before the first ``ahead``)."""
+        return max(0, self._periods - 1) * self._period_s
+
+    def _with_worker(self, call, t: float):
+        """``call(self.worker)``; when the worker has died, ``_replace`` it and call again (the
+        frames in flight are in flight in the fresh one). None once frames are rendered in-process."""
+        while self.worker is not None:
+            try:
+                return call(self.worker)
+            except RenderWorkerDied as exc:
+                self._replace(exc, t)
+        return None
+
+    def _replace(self, exc: RenderWorkerDied, t: float) -> None:
+        """The render worker died at sim time ``t`` (the period's): a fresh one takes over, or
+        (restarts used up, none starts) this process renders from now on; one line in
+        ``incidents`` says which. The dead one is reaped and its shared memory freed."""
+        from epivs_mj.world.rendering import RenderBackendError
+
+        dead, fresh, why = self.worker, None, f"{MAX_RESTARTS} restarts used"
+        if self.worker_restarts < MAX_RESTARTS:
+            try:
+                fresh = dead.replacement()
+            except (RenderWorkerError, RenderBackendError) as err:
+                why = "no fresh worker: " + (str(err).strip().splitlines() or [type(err).__name__])[0]
+        dead.close()
+        self.worker = fresh
+        if fresh is not None:
+            self.worker_restarts += 1
+            took = f"a fresh render worker took over (restart {self.worker_restarts} of {MAX_RESTARTS})"
+        else:
+            took = f"frames are rendered in the main process from now on ({why})"
+            self._now = self._next = None
+            self.ahead = None
+            cv2.setNumThreads(self._cv_threads)
+        self.incidents.append(f"render worker died at t = {t:.3f} s, {exc.how}: {took}")
 
     def _painted(self, image: np.ndarray) -> np.ndarray:
         occ = self.plant.occlusion  # as ``plant.render`` paints it, at the time of the measure
         return image if occ is None else occ.paint(image)
 
     def _ahead(self, qpos: np.ndarray) -> None:
-        """Start rendering the next frame (state ``qpos``); the one before becomes the current."""
+        """Start rendering the next frame (state ``qpos``); the one before becomes the current.
+        (The plant is a period ahead here.) Nothing once frames are rendered in-process."""
+        self._periods += 1
+        t = self._clock()
         if self._now is not None:  # a frame no measure read (dropped): let it go
-            self.worker.result(self._now)
-        self._now, self._next = self._next, self.worker.submit(qpos)
+            now = self._now
+            self._with_worker(lambda w: w.result(now), t)
+        ticket = self._with_worker(lambda w: w.submit(qpos), t)
+        self._now, self._next = (None, None) if self.worker is None else (self._next, ticket)
 
     def close(self) -> None:
         """Stop the render worker, if any."""
@@ -236,10 +297,12 @@ class RenderedSensing:
         """Render I2 and measure; ``c2`` (the true pose) is not used."""
         del c2
         t0 = time.perf_counter()
+        img = None
         if self._now is not None:  # rendered during the last period (render_ms: the wait for it)
-            img = self._painted(self.worker.result(self._now))
-            self._now = None
-        else:
+            now, self._now = self._now, None
+            img = self._with_worker(lambda w: w.result(now), self._clock())
+            img = None if img is None else self._painted(img)
+        if img is None:
             img = self._render()
         self.last_image = img  # the current image I2, kept for run videos (epivs_mj.outputs.video)
         t1 = time.perf_counter()

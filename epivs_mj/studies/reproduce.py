@@ -104,10 +104,15 @@ def run_job(job: Job) -> dict:
     return metrics
 
 
-def _worker_failed(job: Job, message: str) -> dict:
-    """The metrics of a job whose worker failed (e.g. a process that died)."""
-    return {"name": job.name, "converged": False, "stop_reason": "error", "message": message,
+def _worker_failed(job: Job, message: str, reason: str = "error") -> dict:
+    """The metrics of a job whose worker failed (``worker_lost``: its process died on every try)."""
+    return {"name": job.name, "converged": False, "stop_reason": reason, "message": message,
             "final_error": {}, "steps": 0}
+
+
+def _worker_lost(job: Job, message: str) -> dict:
+    """The metrics of a job whose worker process died on every try."""
+    return _worker_failed(job, message, "worker_lost")
 
 
 def execute(jobs: list[Job], workers: int, on_done: Callable[[str, dict], None] | None = None
@@ -122,7 +127,7 @@ def execute(jobs: list[Job], workers: int, on_done: Callable[[str, dict], None] 
 
     # the rendered runs are the long ones: start them first so that the pool ends together
     order = sorted(jobs, key=lambda j: j.scenario.sensing != "rendered")
-    run_all(run_job, order, done, workers=workers, failed=_worker_failed,
+    run_all(run_job, order, done, workers=workers, failed=_worker_failed, lost=_worker_lost,
             key=lambda j: j.name, in_process=workers <= 1 or len(order) <= 1)
     return results
 

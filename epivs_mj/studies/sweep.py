@@ -7,8 +7,9 @@ job order (grid combinations, then starts, then repeats); re-running into the sa
 ``DIR/plots`` holds the summary plots (``studies.sweep_plots``) and, when the grid varies
 ``controller.law``, ``DIR/compare.md`` compares the laws (``studies.compare``).
 
-Runs go to local worker processes (``concurrent.futures.ProcessPoolExecutor``, spawn, one per core
-by default; a worker imports the package once and runs many jobs) or, with ``--scheduler``, to Dask
+Runs go to local worker processes (spawned, one per core by default; a worker imports the package
+once and runs many jobs; one that dies is replaced and its run tried again, up to ``--retries``
+times, default 2) or, with ``--scheduler``, to Dask
 distributed (``--scheduler local`` starts a ``LocalCluster`` of ``--workers`` single-threaded
 processes), both through ``studies.executor``. With more than one worker ``LP_NUM_THREADS=1`` is
 set (unless already set) so that each worker's Mesa llvmpipe renders on one thread instead of every
@@ -16,8 +17,9 @@ worker spawning a thread per core.
 
 A combination that the scenario rejects (e.g. a rate whose period is not a whole number of
 timesteps) or a run that fails is a row with ``stop_reason = error`` and a ``message``; the sweep
-goes on. Exit codes: 0 every run ran (converged or not), 1 some runs failed (``error`` rows),
-2 bad sweep file or options, 130 interrupted.
+goes on; a run whose worker died on every try is a ``worker_lost`` row. Exit codes: 0 every run
+ran (converged or not), 1 some runs failed (``error`` or ``worker_lost`` rows), 2 bad sweep file or
+options, 130 interrupted.
 """
 
 from __future__ import annotations
@@ -31,9 +33,13 @@ import time
 from epivs_mj.config import shipped
 from epivs_mj.config.scenario import ScenarioError
 from epivs_mj.outputs import record
+from epivs_mj.studies.executor import DEFAULT_RETRIES
 from epivs_mj.studies.sweep_file import RandomStarts, Start, Sweep, load_sweep, tomllib
 from epivs_mj.studies.sweep_plots import plot
 from epivs_mj.studies.sweep_runs import Job, execute, make_jobs, number, run_one
+
+#: The stop reasons of a run that failed (exit 1): it did not run, or its workers died.
+FAILED = ("error", "worker_lost")
 
 #: Names kept importable from here (tests, ``api``, ``bench``); the rest live in the sweep_* modules.
 __all__ = ["Job", "RandomStarts", "Start", "Sweep", "add_parser", "cmd_sweep", "execute", "load_sweep",
@@ -45,7 +51,7 @@ def summary(rows: list[dict], wall: float, resumed: int) -> str:
     import statistics
 
     conv = sum(bool(r.get("converged")) for r in rows)
-    failed = sum(r.get("stop_reason") == "error" for r in rows)
+    failed = sum(r.get("stop_reason") in FAILED for r in rows)
     errs = [number(r.get("position_m")) for r in rows]
     errs = [e for e in errs if e is not None]
     med = f"{statistics.median(errs) * 100:.2f} cm" if errs else "n/a"
@@ -55,11 +61,13 @@ def summary(rows: list[dict], wall: float, resumed: int) -> str:
 
 
 def cmd_sweep(args: argparse.Namespace) -> int:
-    """``epivs-mj sweep``: run a sweep file; exit 0 all ran, 1 some failed, 2 bad input."""
+    """``epivs-mj sweep``: run a sweep file; exit 0 all ran, 1 some failed (or lost), 2 bad input."""
     path = shipped.resolve(args.sweep, "sweep")
     sw = load_sweep(path)
     if args.workers is not None and args.workers < 1:
         raise ScenarioError(f"--workers: must be >= 1, got {args.workers}")
+    if args.retries < 0:
+        raise ScenarioError(f"--retries: must be >= 0, got {args.retries}")
     workers = args.workers or os.cpu_count() or 1
     out = record.prepare_out(args.out, "runs")
     record.write_atomic(out / "sweep.toml", path.read_text())
@@ -77,7 +85,7 @@ def cmd_sweep(args: argparse.Namespace) -> int:
 
     t0 = time.perf_counter()
     try:
-        rows = execute(sw, out, workers, args.scheduler, on_done)
+        rows = execute(sw, out, workers, args.scheduler, on_done, args.retries)
     finally:
         bar.close()
     plot(sw, rows, out)
@@ -86,7 +94,7 @@ def cmd_sweep(args: argparse.Namespace) -> int:
     compare.maybe_report(sw.grid, rows, out, sw.name)  # compare.md and plots when the law varies
     if not args.quiet:
         print(f"{sw.name}: {summary(rows, time.perf_counter() - t0, resumed)} -> {out / 'results.csv'}")
-    return 1 if any(r.get("stop_reason") == "error" for r in rows) else 0
+    return 1 if any(r.get("stop_reason") in FAILED for r in rows) else 0
 
 
 def add_parser(subparsers: argparse._SubParsersAction) -> argparse.ArgumentParser:
@@ -101,6 +109,10 @@ def add_parser(subparsers: argparse._SubParsersAction) -> argparse.ArgumentParse
                    help="worker processes (default: one per core)")
     p.add_argument("--scheduler", default=None, metavar="ADDRESS",
                    help="Dask scheduler address, or 'local' for a LocalCluster of --workers processes")
+    p.add_argument("--retries", type=int, default=DEFAULT_RETRIES, metavar="N",
+                   help=f"run a run again up to N times when its worker process dies (default "
+                   f"{DEFAULT_RETRIES}); "
+                   "one that dies every time is a worker_lost row")
     p.add_argument("--quiet", action="store_true", help="no progress bar or summary line")
     p.set_defaults(func=cmd_sweep)
     return p

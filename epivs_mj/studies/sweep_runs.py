@@ -9,7 +9,10 @@ completed run. The runs go through ``studies.executor`` (local worker processes 
 
 A combination that the scenario rejects (e.g. a rate whose period is not a whole number of
 timesteps) or a run that fails is a row with ``stop_reason = error`` and a ``message``; the sweep
-goes on.
+goes on. A run whose worker process died is run again on another, up to ``retries`` times; one
+whose worker died on every try is a row with ``stop_reason = worker_lost`` and a message naming
+the signal or exit code and the tries (``studies.executor``); it has no metrics.json, so that a
+re-run runs it again.
 """
 
 from __future__ import annotations
@@ -28,7 +31,7 @@ from typing import Any
 
 from epivs_mj.config.scenario import Scenario, ScenarioError, check_runnable, dumps, from_dict
 from epivs_mj.outputs import record
-from epivs_mj.studies.executor import run_all
+from epivs_mj.studies.executor import DEFAULT_RETRIES, fault_hook, run_all
 from epivs_mj.studies.sweep_file import START_KEYS, Sweep, cell, overridden
 
 #: results.csv columns after the grid keys (fixed part of the contract); ``goal_reached`` and
@@ -120,12 +123,17 @@ def _row_from_metrics(job: Job, m: dict) -> dict[str, Any]:
                 **{f"route.{k}": (m.get("route") or {}).get(k) for k in ROUTE_COLUMNS})
 
 
-def error_row(job: Job, message: str, wall: float = 0.0) -> dict[str, Any]:
-    """The row of a run that could not run or failed outside the loop."""
+def error_row(job: Job, message: str, wall: float = 0.0, reason: str = "error") -> dict[str, Any]:
+    """The row of a run that could not run or failed outside the loop (``reason``: its stop_reason)."""
     law = job.scenario.controller.law if job.scenario is not None else None
-    return _row(job, converged=False, stop_reason="error", position_m=None, heading_deg=None,
+    return _row(job, converged=False, stop_reason=reason, position_m=None, heading_deg=None,
                 sim_time_s=None, wall_time_s=wall, goal_reached=False, message=message,
                 **{k: law if k == "law" else None for k in METRIC_COLUMNS})
+
+
+def lost_row(job: Job, message: str) -> dict[str, Any]:
+    """The row of a run whose worker process died on every try (``stop_reason = worker_lost``)."""
+    return error_row(job, message, reason="worker_lost")
 
 
 def finished(job: Job) -> dict[str, Any] | None:
@@ -145,7 +153,7 @@ def run_one(job: Job) -> dict[str, Any]:
     try:
         from epivs_mj.run.loop import run
 
-        metrics = run(job.scenario, Path(job.out_dir))
+        metrics = run(job.scenario, Path(job.out_dir), progress=fault_hook(job.index, job.out_dir))
         return _row_from_metrics(job, metrics)
     except Exception as exc:  # noqa: BLE001 - a failed run is a row, never the end of the sweep
         return error_row(job, f"{type(exc).__name__}: {exc}", time.perf_counter() - t0)
@@ -182,10 +190,12 @@ def results_csv(cols: list[str], rows: list[dict]) -> str:
 
 
 def execute(sw: Sweep, out: Path, workers: int, scheduler: str | None = None,
-            on_done: Callable[[dict, bool], None] | None = None) -> list[dict]:
+            on_done: Callable[[dict, bool], None] | None = None, retries: int = DEFAULT_RETRIES
+            ) -> list[dict]:
     """Run every job of ``sw`` not already finished in ``out``; returns the rows in job order.
 
-    ``on_done(row, resumed)`` is called once per job as it completes (or is found finished).
+    ``on_done(row, resumed)`` is called once per job as it completes (or is found finished); a run
+    whose worker died runs again up to ``retries`` times.
     """
     (out / "runs").mkdir(parents=True, exist_ok=True)
     jobs = make_jobs(sw, out)
@@ -208,6 +218,6 @@ def execute(sw: Sweep, out: Path, workers: int, scheduler: str | None = None,
         else:
             todo.append(job)
     run_all(run_one, todo, done, workers=workers, scheduler=scheduler, failed=error_row,
-            key=lambda j: j.run_id)
+            key=lambda j: j.run_id, retries=retries, lost=lost_row)
     record.write_atomic(out / "results.csv", results_csv(cols, [rows[i] for i in sorted(rows)]))
     return [rows[i] for i in sorted(rows)]

@@ -17,21 +17,28 @@ Shutdown: ``close`` stops the process (asked, then terminated, then killed) and 
 shared memory; it runs on every exit path of its owner, and at interpreter exit as a last resort.
 The process is a daemon and also leaves when its pipe closes (its parent died). A worker that
 cannot render (no OpenGL backend) reports the one-line ``RenderBackendError`` of the parent side.
+
+Death: a worker process that is gone (killed, e.g. by the OOM killer) raises ``RenderWorkerDied``
+(how it ended in ``how``) from the call that finds it so: its sentinel before a send (a send into
+the socket of a process that is exiting can still succeed), a broken pipe, an end of file, or its
+sentinel while a frame is waited for. The frames in flight stay in flight: ``replacement`` starts
+a fresh worker of the same camera and scene with the same frames asked for again under the same
+tickets (``sensing.rendered`` does so and closes the dead one, which reaps it).
 """
 
 from __future__ import annotations
 
 import atexit
-import contextlib
 import multiprocessing as mp
 import os
 import secrets
-import sys
+import signal
 import weakref
-from collections.abc import Iterator
 from multiprocessing import shared_memory
-from multiprocessing.connection import Connection
+from multiprocessing.connection import wait
 from typing import TYPE_CHECKING
+
+from epivs_mj.world import render_process as rp
 
 if TYPE_CHECKING:
     import numpy as np
@@ -49,142 +56,13 @@ class RenderWorkerError(RuntimeError):
     """The render worker could not start or died; the message says why."""
 
 
-def _serve(conn: Connection) -> None:
-    """The worker's main loop: imports, then ('configure', camera, slot names, scene) -> ('ready',
-    backend); ('render', slot, qpos) -> ('done', slot); ('stop',) or EOF ends it."""
-    # One core each: llvmpipe on one thread here, the vision on one in the parent. Two parallel
-    # pools on two cores wait on each other's descheduled threads (measured: slower than one
-    # process rendering and tracking in turn).
-    os.environ["LP_NUM_THREADS"] = "1"
-    slots: list[shared_memory.SharedMemory] = []
-    views: list[np.ndarray] = []
-    try:
-        try:
-            import mujoco
-            import numpy as np
+class RenderWorkerDied(RenderWorkerError):
+    """The render worker's process is gone; ``how`` says how it ended ("killed by signal 9
+    (SIGKILL)", "exit code 1")."""
 
-            from epivs_mj.world.physics import World
-            from epivs_mj.world.rendering import Renderer
-
-            try:
-                msg = conn.recv()
-            except (EOFError, OSError):  # the parent is gone, or needs no worker after all
-                return
-            if msg[0] != "configure":
-                return
-            _, camera, names, scene = msg
-            slots.extend(shared_memory.SharedMemory(name=n) for n in names)
-            world = World(camera, scene=scene)
-            renderer = Renderer(world.model)
-            model, data = world.model, world.data
-            shape = (camera.height, camera.width, 3)
-            views.extend(np.ndarray(shape, np.uint8, buffer=s.buf) for s in slots)
-            renderer.render(data, "onboard")  # the GL context and its first frame, before 'ready'
-        except Exception as exc:  # noqa: BLE001 - reported to the parent as one line
-            conn.send(("error", type(exc).__name__, str(exc)))
-            return
-        conn.send(("ready", renderer.backend))
-        while True:
-            try:
-                msg = conn.recv()
-            except (EOFError, OSError):  # the parent is gone
-                return
-            if msg[0] != "render":
-                return
-            _, slot, qpos = msg
-            try:
-                data.qpos[:] = qpos
-                mujoco.mj_kinematics(model, data)
-                mujoco.mj_camlight(model, data)
-                views[slot][...] = renderer.render(data, "onboard")
-            except Exception as exc:  # noqa: BLE001
-                conn.send(("error", type(exc).__name__, str(exc)))
-                return
-            conn.send(("done", slot))
-    finally:
-        views.clear()
-        for s in slots:
-            try:
-                s.close()
-            except BufferError:
-                pass
-        # Nothing of this process is left to flush (its answers are sent, its shared memory is
-        # the parent's): leave without the interpreter's teardown and the GL context's, which
-        # the parent's close waited 0.12-0.14 s for at the end of every run.
-        conn.close()
-        os._exit(0)
-
-
-def _shutdown(proc: mp.process.BaseProcess | None, conn: Connection | None,
-              slots: list[shared_memory.SharedMemory]) -> None:
-    """Stop the process and free the shared memory (idempotent)."""
-    if conn is not None:
-        try:
-            conn.send(("stop",))
-        except (OSError, ValueError):
-            pass
-    if proc is not None:
-        proc.join(2.0)
-        if proc.is_alive():
-            proc.terminate()
-            proc.join(2.0)
-        if proc.is_alive():
-            proc.kill()
-            proc.join(2.0)
-    if conn is not None:
-        conn.close()
-    for s in slots:
-        try:
-            s.unlink()
-        except FileNotFoundError:
-            pass
-        try:
-            s.close()
-        except BufferError:  # a view of it is still alive; the memory goes with the process
-            pass
-
-
-@contextlib.contextmanager
-def _main_not_imported() -> Iterator[None]:
-    """Spawn without re-running the parent's ``__main__`` in the child (the CLI and all it
-    imports: a few hundred ms of the worker's start); ``_serve`` needs this package only."""
-    main = sys.modules.get("__main__")
-    saved = {k: getattr(main, k) for k in ("__spec__", "__file__") if hasattr(main, k)}
-    try:
-        if main is not None:
-            main.__spec__ = None
-            if hasattr(main, "__file__"):
-                del main.__file__
-        yield
-    finally:
-        for k, v in saved.items():
-            setattr(main, k, v)
-
-
-_tracker = {"live": 0, "ours": False}
-
-
-def _tracker_started() -> None:
-    """Count a live worker; note whether its start also started multiprocessing's resource tracker
-    (a process that unlinks shared memory that a killed parent leaves)."""
-    from multiprocessing import resource_tracker
-
-    if _tracker["live"] == 0:
-        _tracker["ours"] = getattr(resource_tracker._resource_tracker, "_fd", 0) is None
-    _tracker["live"] += 1
-
-
-def _tracker_done() -> None:
-    """With the last live worker gone, stop the resource tracker if a worker started it, so that
-    no process outlives the run (it would exit, unreaped, only after this one)."""
-    from multiprocessing import resource_tracker
-
-    _tracker["live"] = max(0, _tracker["live"] - 1)
-    if _tracker["live"] == 0 and _tracker["ours"]:
-        _tracker["ours"] = False
-        stop = getattr(resource_tracker._resource_tracker, "_stop", None)
-        if stop is not None:
-            stop()
+    def __init__(self, how: str):
+        super().__init__(f"the render worker died: {how}")
+        self.how = how
 
 
 class RenderWorker:
@@ -203,24 +81,25 @@ class RenderWorker:
         self._proc = None
         self._conn = None
         self.cpu_s: float | None = None  # the worker's CPU seconds, once closed (``close``)
-        _tracker_started()
-        self._finalizer = weakref.finalize(self, _shutdown, None, None, self._slots)
+        rp.tracker_started()
+        self._finalizer = weakref.finalize(self, rp.shutdown, None, None, self._slots)
         try:
             ctx = mp.get_context("spawn")  # no inherited GL, OpenCV or thread state
             self._conn, child = ctx.Pipe()
-            self._proc = ctx.Process(target=_serve, name="epivs-render", args=(child,), daemon=True)
-            with _main_not_imported():
+            self._proc = ctx.Process(target=rp.serve, name="epivs-render", args=(child,), daemon=True)
+            with rp.main_not_imported():
                 self._proc.start()
             child.close()
         except (AssertionError, OSError, RuntimeError) as exc:  # e.g. a daemonic parent
             self.close()
             raise RenderWorkerError(f"cannot start a render worker: {exc}") from exc
         self._finalizer.detach()
-        self._finalizer = weakref.finalize(self, _shutdown, self._proc, self._conn, self._slots)
+        self._finalizer = weakref.finalize(self, rp.shutdown, self._proc, self._conn, self._slots)
         atexit.register(self._finalizer)
         self._ready = False
         self._next = 0  # the slot of the next submit
         self._out: list[int] = []  # slots in flight, oldest first
+        self._sent: dict[int, np.ndarray] = {}  # the qpos of each slot in flight (``replacement``)
         if camera is not None:
             self.configure(camera, scene)
 
@@ -231,7 +110,7 @@ class RenderWorker:
 
         if self.shape is not None:
             raise RenderWorkerError("this render worker is configured already")
-        self.scene, self.shape = scene, (camera.height, camera.width, 3)
+        self.scene, self.shape, self.camera = scene, (camera.height, camera.width, 3), camera
         nbytes = camera.height * camera.width * 3
         try:
             for _ in range(SLOTS):  # named after this process: whose segment it is shows
@@ -243,20 +122,42 @@ class RenderWorker:
         self._send(("configure", camera, [s.name for s in self._slots], scene))
 
     def _send(self, msg: tuple) -> None:
+        if wait([self._proc.sentinel], 0) and self._exit_code() != 0:  # killed or crashed: a send
+            raise RenderWorkerDied(self._ended())  # may "succeed" while its socket is not yet closed
         try:
             self._conn.send(msg)
         except OSError as exc:  # BrokenPipeError: the worker has exited, maybe with its reason
             if not self._ready and self.shape is not None:
                 self.wait_ready()  # raises the worker's own error (e.g. RenderBackendError)
-            raise RenderWorkerError("the render worker died") from exc
+            raise RenderWorkerDied(self._ended()) from exc
+
+    def _exit_code(self) -> int | None:
+        """The exit code of the (dead) process, once reaped (it may take a moment to exit)."""
+        self._proc.join(2.0)
+        return self._proc.exitcode
+
+    def _ended(self) -> str:
+        """How the (dead) process ended."""
+        code = self._exit_code()
+        if code is None:
+            return "its pipe closed, the process still running"
+        if code < 0:
+            try:
+                return f"killed by signal {-code} ({signal.Signals(-code).name})"
+            except ValueError:
+                return f"killed by signal {-code}"
+        return f"exit code {code}"
 
     def _recv(self, timeout: float) -> tuple:
-        if not self._conn.poll(timeout):
+        ready = wait([self._conn, self._proc.sentinel], timeout)
+        if not ready:
             raise RenderWorkerError(f"the render worker gave no answer in {timeout:g} s")
+        if self._conn not in ready and not self._conn.poll(0):  # gone, its last words read
+            raise RenderWorkerDied(self._ended())
         try:
             msg = self._conn.recv()
         except (EOFError, OSError) as exc:
-            raise RenderWorkerError("the render worker died") from exc
+            raise RenderWorkerDied(self._ended()) from exc
         if msg[0] == "error":
             _, kind, text = msg
             if kind == "RenderBackendError":
@@ -285,9 +186,11 @@ class RenderWorker:
         if self.shape is None:
             raise RenderWorkerError("the render worker is not configured")
         slot = self._next
-        self._send(("render", slot, np.array(qpos, dtype=float)))
+        qpos = np.array(qpos, dtype=float)
+        self._send(("render", slot, qpos))
         self._next = (slot + 1) % SLOTS
         self._out.append(slot)
+        self._sent[slot] = qpos
         return slot
 
     def result(self, ticket: int) -> np.ndarray:
@@ -296,9 +199,11 @@ class RenderWorker:
         if ticket not in self._out:
             raise RenderWorkerError(f"frame {ticket} is not in flight")
         while self._out:
-            slot = self._out.pop(0)
-            msg = self._recv(FRAME_TIMEOUT_S)
+            slot = self._out[0]
+            msg = self._recv(FRAME_TIMEOUT_S)  # a death leaves the frame in flight (``replacement``)
             assert msg == ("done", slot), msg
+            self._out.pop(0)
+            del self._sent[slot]
             if slot == ticket:
                 return self._views[slot].copy()
         raise AssertionError("unreachable")
@@ -306,6 +211,24 @@ class RenderWorker:
     def render(self, qpos: np.ndarray) -> np.ndarray:
         """The image at ``qpos``, rendered now (waits for any frame in flight first)."""
         return self.result(self.submit(qpos))
+
+    def replacement(self) -> RenderWorker:
+        """A fresh worker of this one's camera and scene, ready, with this one's frames in flight
+        asked for again (the same qpos, so the same pixels) under the same tickets; this one is
+        left to ``close``. Raises ``RenderWorkerError`` (``rendering.RenderBackendError``) when
+        none can start (render)."""
+        if self.shape is None:
+            raise RenderWorkerError("the render worker is not configured")
+        new = RenderWorker(self.camera, self.scene)
+        try:
+            new.wait_ready()
+            new._next = self._out[0] if self._out else self._next
+            for slot in self._out:
+                new.submit(self._sent[slot])
+        except BaseException:
+            new.close()
+            raise
+        return new
 
     @property
     def pid(self) -> int | None:
@@ -320,7 +243,7 @@ class RenderWorker:
             pid = self.pid
             self.cpu_s = process_cpu_s(pid) if pid is not None else None
             self._finalizer()
-            _tracker_done()
+            rp.tracker_done()
         atexit.unregister(self._finalizer)
 
 
