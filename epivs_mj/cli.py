@@ -147,8 +147,8 @@ def cmd_run(args: argparse.Namespace) -> int:
         return EXIT_BAD_INPUT
     if not args.quiet:
         fe = metrics["final_error"]
-        print(f"{scn.name}: {metrics['stop_reason']} after {metrics['sim_time_s']:.2f} s sim, "
-              f"position error {fe['position_m'] * 100:.2f} cm, heading error "
+        print(f"{scn.name}: {metrics['stop_reason']} after {metrics['sim_time_s']:.2f} s sim "
+              f"({_settled(metrics)}), position error {fe['position_m'] * 100:.2f} cm, heading error "
               f"{fe['heading_deg']:.3f} deg, wall {time.perf_counter() - t0:.2f} s -> {out}")
     for line in metrics["notes"]:  # what the law says of this run (e.g. a T_s it cannot keep)
         print(f"epivs-mj: note: {line}", file=sys.stderr)
@@ -167,6 +167,15 @@ def cmd_run(args: argparse.Namespace) -> int:
     if error is not None:
         return EXIT_NOT_CONVERGED
     return EXIT_CONVERGED if metrics["converged"] else EXIT_NOT_CONVERGED
+
+
+def _settled(m: dict) -> str:
+    """The summary line's timing: settle_s (the time to the stop) and its two steps."""
+    if m.get("settle_s") is None:
+        return "settle_s none"
+    steps = (f": step 1 {m['step1_s']:.2f} s, step 2 {m['step2_s']:.2f} s"
+             if m.get("step1_s") is not None and m.get("step2_s") is not None else "")
+    return f"settle_s {m['settle_s']:.2f}{steps}"
 
 
 def cmd_teach(args: argparse.Namespace) -> int:

@@ -27,6 +27,10 @@ def test_run_writes_metrics_log_and_resolved_scenario(cli, tmp_path):
     assert lines[-1].split(",")[COLUMNS.index("mode")] == "final"
     assert "fig5_case1_direct" in (out / "scenario.toml").read_text()
     assert "converged" in r.stdout
+    # the time to the stop and its two steps (T_s = 16 s: step 2 starts at T on the paper profile)
+    assert m["settle_s"] == m["sim_time_s"] and m["step1_s"] == m["t_step2_s"] == pytest.approx(16.0)
+    assert m["step2_s"] == pytest.approx(m["settle_s"] - m["step1_s"])
+    assert f"settle_s {m['settle_s']:.2f}: step 1 16.00 s" in r.stdout
 
 
 def test_set_overrides_dotted_keys_and_timeout_exits_1(cli, tmp_path):
@@ -34,7 +38,7 @@ def test_set_overrides_dotted_keys_and_timeout_exits_1(cli, tmp_path):
             "--set", "controller.T_s=2.0", "--quiet")
     assert r.returncode == 1
     m = json.loads((tmp_path / "metrics.json").read_text())
-    assert m["stop_reason"] == "timeout" and not m["converged"]
+    assert m["stop_reason"] == "timeout" and not m["converged"] and m["settle_s"] is None
     assert "duration_s = 3.0" in (tmp_path / "scenario.toml").read_text()
 
 

@@ -48,11 +48,11 @@ def test_tiny_grid_gives_one_row_per_run_with_the_contract_columns(tmp_path):
     assert cols[:2] == ["controller.k_v", "controller.k_w"]
     assert cols[2:13] == ["seed", "start.x", "start.z", "start.phi_deg", "converged", "stop_reason",
                           "position_m", "heading_deg", "sim_time_s", "wall_time_s", "run_dir"]
-    assert "message" in cols
+    assert "message" in cols and {"step1_s", "step2_s", "settle_s"} <= set(cols)
     assert [(r["controller.k_v"], r["controller.k_w"]) for r in rows] == [
         ("0.1", "0.1"), ("0.1", "0.3"), ("0.2", "0.1"), ("0.2", "0.3")]
     for r in rows:
-        assert r["stop_reason"] == "timeout" and r["sim_time_s"] == "2.0"
+        assert r["stop_reason"] == "timeout" and r["sim_time_s"] == "2.0" and r["settle_s"] == ""
         assert (out / r["run_dir"] / "metrics.json").is_file()
         assert (out / r["run_dir"] / "log.csv").is_file()
     assert (out / "plots" / "error_vs_controller.k_v.png").is_file()

@@ -51,7 +51,8 @@ START_KEYS = ("start.x", "start.z", "start.phi_deg")
 _NOT_CONDITIONS = frozenset((
     *GROUP_COLUMNS, "seed", *START_KEYS, "start.name", "converged", "stop_reason", "position_m",
     "heading_deg", "sim_time_s", "wall_time_s", "run_dir", "goal_reached", "message",
-    "path_length_m", "path_ratio", "reverse_m", "min_target_matches", "max_abs_v", "max_abs_w"))
+    "path_length_m", "path_ratio", "reverse_m", "min_target_matches", "max_abs_v", "max_abs_w",
+    "step1_s", "step2_s", "settle_s"))
 NOT_MEASURED = "not measured in this sweep"
 
 
@@ -183,7 +184,7 @@ def load_runs(rows: Sequence[dict], root: Path, grid: dict[str, list] | None = N
         for k in ("path_length_m", "path_ratio", "reverse_m", "max_abs_v", "max_abs_w"):
             if math.isfinite(num(r.get(k))):
                 figs[k] = num(r[k])
-        for k in ("position_m", "heading_deg", "sim_time_s"):
+        for k in ("position_m", "heading_deg", "sim_time_s", "step1_s", "step2_s", "settle_s"):
             figs[k] = num(r.get(k))
         m = _json(run_dir / "metrics.json") if run_dir else {}
         raw = num(m.get("max_abs_v_unsaturated"))
@@ -235,6 +236,8 @@ def summarize(runs: Sequence[Run]) -> dict[str, float]:
         "path_ratio_med": median(runs, "path_ratio"), "reverse_med_m": median(runs, "reverse_m"),
         "max_v": peak(runs, "max_abs_v"), "max_w": peak(runs, "max_abs_w"),
         "time_med_s": median(runs, "sim_time_s"),
+        "step1_med_s": median(runs, "step1_s"), "step2_med_s": median(runs, "step2_s"),
+        "settle_med_s": median(runs, "settle_s"), "settle_max_s": peak(runs, "settle_s"),
     }
 
 

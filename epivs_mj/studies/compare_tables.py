@@ -16,6 +16,8 @@ _TABLE = (
     ("path_ratio_med", "path ratio median", "{:.3f}"), ("reverse_med_m", "reverse median (m)", "{:.3f}"),
     ("max_v", "max abs v (m/s)", "{:.3f}"), ("max_w", "max abs w (rad/s)", "{:.3f}"),
     ("time_med_s", "time median (s)", "{:.2f}"),
+    ("step1_med_s", "step 1 median (s)", "{:.2f}"), ("step2_med_s", "step 2 median (s)", "{:.2f}"),
+    ("settle_med_s", "settle median (s)", "{:.2f}"), ("settle_max_s", "settle max (s)", "{:.2f}"),
 )
 
 
@@ -53,7 +55,9 @@ def markdown(runs: Sequence[Run], name: str = "", label: str = "law") -> str:
            f"{len(runs)} runs, {len(groups(runs))} values of `{label}`. Success: the run converged. "
            "Errors: the final state's distance and heading to the target, over the runs that have "
            "them; path ratio: path length over the start distance; reverse: distance driven "
-           "backwards; max |v|, |w|: the largest over the runs; time: sim time to the stop. "
+           "backwards; max |v|, |w|: the largest over the runs; time: sim time to the stop; step 1, "
+           "step 2: their durations, settle: the time to the stop of the runs that converged "
+           "(metrics.json step1_s, step2_s, settle_s). "
            "Rules and sources: `epivs_mj/studies/compare.py`.\n",
            f"## By {label}\n", table(runs, label=label)]
     if keys:
