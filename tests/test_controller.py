@@ -354,7 +354,8 @@ def test_a_far_start_converges_at_the_pace_of_its_true_distance():
     the line to C3 at k_v, and the run needs over 60 s (T = 16 s); with the distance raised by
     the path it stops within 45 s, at the same millimetres."""
     start = Pose(2.2, -11.74, math.radians(11.8))
-    slow = Gains(T_s=16.0, distance_scale="belief", band_rate=0.0).resolved(50.0)
+    slow = Gains(T_s=16.0, distance_scale="belief", band_rate=0.0, band_speed="k_v",
+                 governor_margin=0.0, heading_switch_m=0.0).resolved(50.0)
     final, cmds = closed_loop(start, slow, duration=60.0)
     assert not cmds[-1].stop
     final, cmds = closed_loop(start, Gains(T_s=16.0).resolved(50.0), duration=45.0)
@@ -368,7 +369,8 @@ def test_step1_that_passes_through_c3_hands_over_to_step2():
     backed 0.5 m away and ended diverged); with it, step 2 starts just past C3 and stops there.
     (Found before escape_ratio = 0.15, whose reference takes this start another way.)"""
     start = Pose(4.5146, -10.3872, math.radians(26.349))
-    off = Gains(T_s=16.0, step2_passed=0.0, escape_ratio=0.0).resolved(50.0)
+    off = Gains(T_s=16.0, step2_passed=0.0, escape_ratio=0.0, band_speed="k_v",
+                governor_margin=0.0, heading_switch_m=0.0).resolved(50.0)
     final, cmds = closed_loop(start, off, duration=30.0)
     assert not cmds[-1].stop and final.z > 0.05
     on = Gains(T_s=16.0, escape_ratio=0.0).resolved(50.0)

@@ -87,6 +87,11 @@ class Gains:
                              "factor the command was saturated by (at most to governor_min): "
                              "references a saturated robot cannot follow wait for it, and step 2 "
                              "starts when that clock reaches T_s (false = the paper: wall time)")
+    governor_margin: float = setting(0.1, "step 1 ends by max((1 + this) T_s, the T the references "
+                                     "need, references.needed_T): the governed clock runs at least "
+                                     "at the rate that reaches T_s then (0 = no bound, the clock may "
+                                     "slow to governor_min for as long as the robot lags)", ge=0.0,
+                                     le=10.0)
     governor_min: float = setting(0.25, "the slowest the governed clock runs (fraction of real time)",
                                   gt=0.0, le=1.0)
     distances: str = setting("triangle", "d23_e, d12_e in the law: constant (the paper) or triangle "
@@ -150,6 +155,12 @@ class Gains:
                                "MuJoCo robot, brought to 1.2 m/s in 0.4 s, yawed several degrees; "
                                "step 1's w of (10) is decoupled for the limited v", ge=0.0,
                                le=MAX_GAIN)
+    heading_switch_m: float = setting(0.02, "step 2 with final_heading = e21: the rotational "
+                                      "feedback leaves e23 for e21 once the depth (xi12 in metres, "
+                                      "eq. 19) is within this, not only at the stop: near C3 e23 is "
+                                      "0/0 and turned the MuJoCo robot a few degrees off while the "
+                                      "last millimetres closed (0 = at the stop only)", ge=0.0,
+                                      le=10.0)
     turn_first_deg: float = setting(10.0, "step 2 with final_heading = e21: v of (21) is scaled by "
                                     "1 - |heading error| / this, 0 beyond it (the heading error from "
                                     "xi21 = e21 - e31): the stop's xi12 = 0, xi21 = 0 hold on the whole "
@@ -170,6 +181,12 @@ class Gains:
                                "(16) is max(k_v, band_rate d23_e) up to v_max (1/s): there the robot "
                                "can only drive along the line to C3 (0 = k_v, the paper)",
                                ge=0.0, le=MAX_GAIN)
+    band_speed: str = setting("references", "the speed of the bounded law (16) in the singular "
+                              "band: k_v (the paper's fixed k_v, with band_rate) or references (what "
+                              "(15) asks for on the references (18), |d23| cos^2(psi2) |e32d'| / "
+                              "(alpha_e |sin(phi2d - psi2)|), within [k_v, v_max]: in the band the "
+                              "robot drives along the line to C3 at the pace of the references)",
+                              choices=("k_v", "references"))
     depth_cue: str = setting("zoom", "step 2's depth: e12 (xi12 = e12 - e13 of (19) to the stop, the "
                              "paper) or zoom (once xi12's stop holds, the depth is trimmed on the zoom "
                              "of I2 against I3, measures.zoom_shift, in metres through the scene depth "
@@ -182,6 +199,10 @@ class Gains:
     zoom_depth_m: float = setting(3.0, "depth_cue = zoom: the believed depth of the scene in the "
                                   "target's view (m), when step 2 moved too little to measure it",
                                   gt=0.0, le=MAX_DISTANCE_M)
+    search: bool = setting(True, "a start whose view shares too few features with the target image "
+                           "first turns on the spot (mode search) until it does, then starts the law "
+                           "there; a whole turn without: target_not_found (false = the paper, which "
+                           "starts with the target in view)")
     aligned_tol_px: float = setting(1.0, "a start with |e31| below this is aligned with the target's "
                                     "optical axis (depth unobservable) (px)", ge=0.0)
 
@@ -233,7 +254,9 @@ _PAPER = dict(d23_m=10.0, d12_m=10.0, threshold_rad=0.03, escape_band=3.0, dista
               boundary_px=0.0, stop_px=0.05, stop_heading_px=1.5, stop_periods=1, step2_entry="time",
               step2_early_periods=1, hold_decay=1.0, accel_max=0.0,
               turn_first_deg=0.0, e23_switch_periods=1, distance_scale="belief", band_rate=0.0,
-              step2_passed=0.0, depth_cue="e12", escape_ratio=0.0)
+              step2_passed=0.0, depth_cue="e12", escape_ratio=0.0, search=False,
+              governor_margin=0.0, band_speed="k_v",
+              heading_switch_m=0.0)
 PROFILE_DEFAULTS: dict[str, dict] = {
     "robust": {},
     "paper": _PAPER,

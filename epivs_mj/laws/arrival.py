@@ -31,3 +31,10 @@ def noise_floor(xs: deque) -> float:
     n = len(d2)
     med = d2[n // 2] if n % 2 else 0.5 * (d2[n // 2 - 1] + d2[n // 2])
     return 1.4826 * med / math.sqrt(6.0)
+
+
+def px_per_m(alpha: float, a1: float, a2: float, d12: float) -> float:
+    """How many px xi12 = e12 - e13 moves per metre of depth near the target: alpha sin(a2) /
+    (|d12| cos^2(a1)), a1 = phi1 - psi12, a2 = phi2 - psi12 (eq. 19, through the first row of the
+    step-2 Jacobian)."""
+    return alpha * abs(math.sin(a2)) / (abs(d12) * math.cos(a1) ** 2)

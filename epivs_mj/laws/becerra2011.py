@@ -28,6 +28,7 @@ class Becerra2011(Law):
     """``laws.smc.EpipolarSMC`` behind the ``laws.Law`` interface."""
 
     stop_message = "|e12 - e13| below controller.stop_px"
+    notes = property(lambda self: self.smc.notes)  # the law's own list, filled from reset on
 
     def __init__(self, smc: EpipolarSMC):
         self.smc = smc

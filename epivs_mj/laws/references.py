@@ -45,3 +45,43 @@ def e23_reference_start(e23_0: float, e32_0: float, alpha_e: float, T_h: float,
     side = -1.0 if e32_0 > 0.0 else 1.0
     floor = max(alpha_e * math.tan(min(escape_band * T_h, 1.2)), escape_ratio * abs(e32_0))
     return side * max(abs(e23_0), floor)
+
+
+def depth_exponent(e23_start: float, e32_0: float, alpha: float) -> float:
+    """k of the depth that the references (18) ask for, d(t) = d(0) c(t)^k: with e23 / e32 held at
+    its initial ratio, |phi2 - psi2| / |psi2| stays about constant, and the polar kinematics (6)
+    d' = v cos(phi2 - psi2), psi2' = v sin(phi2 - psi2) / d give k = |psi2| / |phi2 - psi2|."""
+    a = abs(math.atan(e23_start / alpha))
+    return abs(math.atan(e32_0 / alpha)) / a if a > 0.0 else math.inf
+
+
+def peak_speed(d0: float, k: float, T: float) -> float:
+    """The largest |v| that d(t) = d0 c(t)^k of (18) asks for over step 1 (m/s).
+
+    With u = pi t / T, c = cos^2(u/2) and v = d0 k (pi / T) sin(u/2) cos^(2k-1)(u/2), whose maximum
+    over u is at tan^2(u/2) = 1 / m, m = 2k - 1: m^(m/2) / (1 + m)^((1+m)/2). For k < 1/2 the
+    speed grows without bound as t -> T (the last few millimetres); this takes m = 0 there."""
+    if not math.isfinite(k):
+        return math.inf
+    m = max(2.0 * k - 1.0, 0.0)
+    # m^(m/2) / (1 + m)^((1+m)/2) in logarithms: both powers overflow for a start near the
+    # singularity (k large), their ratio does not
+    g = math.exp((0.5 * m * math.log(m) if m > 0.0 else 0.0) - 0.5 * (1.0 + m) * math.log1p(m))
+    return d0 * k * math.pi * g / T
+
+
+def needed_T(d0: float, k: float, v_max: float, accel_max: float) -> float:
+    """The least T (s) whose references (18) stay within ``v_max`` (``peak_speed``) and, with
+    ``accel_max`` > 0, within the acceleration d0 k pi^2 / (2 T^2) of a cosine profile."""
+    t_v = peak_speed(d0, k, 1.0) / v_max
+    t_a = math.pi * math.sqrt(0.5 * d0 * k / accel_max) if accel_max > 0.0 and math.isfinite(k) else 0.0
+    return max(t_v, t_a)
+
+
+def reference_speed(d23: float, psi2: float, e23d: float, de32d: float, alpha: float) -> float:
+    """|v| that (15) asks for on the references: (15)'s v with e23 = e23d and u_t = de32d (its
+    feedforward), |d23| cos^2(psi2) |de32d| / (alpha |sin(atan(e23d / alpha))|); inf at e23d = 0.
+    Inside the singular band this is the speed at which e32 follows its reference (eq. 10's second
+    row: e32' = -alpha sin(phi2 - psi2) v / (d23 cos^2 psi2))."""
+    s = abs(math.sin(math.atan(e23d / alpha)))
+    return abs(d23) * math.cos(psi2) ** 2 * abs(de32d) / (alpha * s) if s > 0.0 else math.inf

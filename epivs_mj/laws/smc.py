@@ -38,7 +38,7 @@ from typing import NamedTuple
 
 from epivs_mj.config.gains import Gains
 from epivs_mj.config.schema import AUTO
-from epivs_mj.laws.arrival import NOISE_WINDOW, reached
+from epivs_mj.laws.arrival import NOISE_WINDOW, px_per_m, reached
 from epivs_mj.laws.command import Command, saturate, saturate_wheels
 from epivs_mj.laws.distances import (
     D_MIN,
@@ -48,7 +48,14 @@ from epivs_mj.laws.distances import (
     triangle_ratios,
     zoom_depth,
 )
-from epivs_mj.laws.references import e23_reference_start, references, sat_sign
+from epivs_mj.laws.references import (
+    depth_exponent,
+    e23_reference_start,
+    needed_T,
+    reference_speed,
+    references,
+    sat_sign,
+)
 
 
 class AlignedStartError(ValueError):
@@ -125,6 +132,26 @@ class EpipolarSMC:
         self._scene = math.nan  # depth_cue = zoom: the scene's depth (m) once the trim began
         self._deltas: deque[float] = deque(maxlen=NOISE_WINDOW)
         self._asked = False  # xi12's stop held in a period measured without the zoom: asked for it
+        self.notes: list[str] = []  # one-line notes for the user (Law.notes)
+        self._k = depth_exponent(self._e23_start, e32_0, g.alpha_e)
+        self._t_end = math.inf  # the governed step 1 ends by this time (governor_margin)
+        if check:
+            self._plan(0.0)
+
+    def _plan(self, t: float) -> None:
+        """The time step 1 ends by, max((1 + ``governor_margin``) T, ``needed_T``) for the believed
+        |C1 C3|; a note when the references (18) need more than T (at the start, or at ``t`` when
+        ``distance_scale`` raised the distance)."""
+        g = self.g
+        if not (g.governor and g.governor_margin > 0.0):
+            return  # the paper's clock: step 1 ends at T, whatever the references need
+        need = needed_T(self._d13, self._k, g.v_max, g.accel_max)
+        self._t_end = max((1.0 + g.governor_margin) * g.T, need)
+        if need > g.T and math.isfinite(need):
+            end = f", step 1 ends by {self._t_end:.1f} s" if math.isfinite(self._t_end) else ""
+            self.notes.append(f"at t = {t:.1f} s: controller.T_s = {g.T:g} s is short for a believed "
+                              f"|C1 C3| of {self._d13:.2f} m: the references (18) need T_s >= "
+                              f"{math.ceil(need):.0f} s within v_max, accel_max{end}")
 
     # -- one period ------------------------------------------------------------------------------
 
@@ -174,8 +201,12 @@ class EpipolarSMC:
         if not self.g.governor:
             return t
         if self.step == 1:
-            self._clock += self._rate * (t - self._t_clock)
-            self._t_clock = t
+            clock = self._clock + self._rate * (t - self._t_clock)
+            left = self._t_end - self._t_clock  # governor_margin: the clock reaches T by _t_end
+            if math.isfinite(left):
+                late = max(0.0, self._t_end - t) / left if left > 0.0 else 0.0
+                clock = max(clock, self.g.T - (self.g.T - self._clock) * late)
+            self._clock, self._t_clock = clock, t
         return self._clock
 
     def _saturated(self, v: float, w: float, mode: str, e23d: float, e32d: float) -> Command:
@@ -258,7 +289,9 @@ class EpipolarSMC:
             # Bounded law (16); b from the first row of (11) with the signed d23: -sign(d23) sin(a).
             b = sin_a if d23 < 0.0 else -sin_a
             k_v = g.k_v
-            if self._d13 > g.d23_m and g.band_rate > 0.0 and abs(s_t) > g.boundary_px:
+            if g.band_speed == "references":  # the pace of the references, not a fixed k_v
+                k_v = min(g.v_max, max(g.k_v, reference_speed(d23, psi2, e23d, de32d, g.alpha_e)))
+            elif self._d13 > g.d23_m and g.band_rate > 0.0 and abs(s_t) > g.boundary_px:
                 # Inside the band e32 cannot move: the robot drives along the line to C3, at a
                 # speed that scales with the believed distance (Gains.band_rate).
                 k_v = min(g.v_max, max(g.k_v, g.band_rate * abs(d23)))
@@ -288,6 +321,8 @@ class EpipolarSMC:
             if r is not None and not self._scale_done and r[1] >= PATH_RATIO:
                 self._scale_done = True
                 self._d13 = path_scale(self._path, r[1], g.d23_m)
+                if self._d13 > g.d23_m:
+                    self._plan(self._t_now)
             if r is not None:
                 self._d_last = (max(self._d13 * r[0], D_MIN), max(self._d13 * r[1], D_MIN))
             return self._d_last  # the initial belief until the triangle opens
@@ -321,7 +356,7 @@ class EpipolarSMC:
         """
         g = self.g
         if g.stop_px == AUTO:
-            per_m = g.alpha_e * abs(math.sin(a2)) / (abs(d12) * math.cos(a1) ** 2)
+            per_m = px_per_m(g.alpha_e, a1, a2, d12)
             depth = reached(xi12, self._xi12s, g.stop_depth_m * per_m, g.stop_noise_m * per_m)
         else:
             depth = abs(xi12) < g.stop_px
@@ -389,8 +424,9 @@ class EpipolarSMC:
         # depth is reached, and the stop then waits for the heading too.
         off = not math.isfinite(m.e23) or abs(m.e23) > g.e23_switch_px
         self._e23_off = self._e23_off + 1 if off else 0
+        near = abs(xi12) < g.heading_switch_m * px_per_m(g.alpha_e, a1, a2, d12)  # within that depth
         if not self._use_ar and (self._e23_off >= g.e23_switch_periods
-                                 or ((depth_done or trimming) and g.final_heading == "e21")):
+                                 or ((depth_done or trimming or near) and g.final_heading == "e21")):
             self._use_ar = g.final_heading == "e21" or math.isfinite(m.e22ar)
         at_goal = depth_done and (g.final_heading != "e21"
                                   or (self._use_ar and heading_done))
