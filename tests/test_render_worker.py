@@ -95,7 +95,7 @@ def test_latency_below_one_period_renders_in_process(tmp_path, workers):
 
 
 def test_a_run_that_fails_at_the_start_leaves_nothing_behind(tmp_path, workers):
-    m = loop.run(scenario.load(LAB, ["start.phi_deg=85.0"]), tmp_path / "r")
+    m = loop.run(scenario.load(LAB, ["start.phi_deg=85.0", "controller.search=false"]), tmp_path / "r")
     assert m["stop_reason"] == "too_few_features"
     assert len(workers) == 1 and _gone(workers[0])
     assert multiprocessing.active_children() == []

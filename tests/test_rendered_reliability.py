@@ -26,7 +26,10 @@ def test_same_rendered_scenario_and_seed_give_identical_logs(tmp_path):
 
 
 def test_start_that_sees_no_patterns_exits_2_with_one_line(cli, tmp_path):
-    r = cli("run", str(LAB), "--out", str(tmp_path / "o"), "--set", "start.phi_deg=85.0")
+    """Without the search turn (controller.search = false, the paper's: it starts with the target
+    in view) a start that sees no pattern is refused; tests/test_search.py has the search."""
+    r = cli("run", str(LAB), "--out", str(tmp_path / "o"), "--set", "start.phi_deg=85.0",
+            "--set", "controller.search=false")
     assert r.returncode == 2, r.stderr
     assert r.stderr.count("\n") == 1 and "Traceback" not in r.stderr
     assert r.stderr.startswith("epivs-mj: error: ") and "identified corners" in r.stderr
@@ -34,9 +37,9 @@ def test_start_that_sees_no_patterns_exits_2_with_one_line(cli, tmp_path):
 
 def test_start_that_sees_none_of_the_targets_corners_exits_2(cli, tmp_path):
     """(-1.5, -1.2) looking 20 deg beyond the bearing sees a wing only, which the target image does
-    not: refused at the start with one line, not a run that fails."""
+    not: without the search turn, refused at the start with one line, not a run that fails."""
     r = cli("run", str(LAB), "--out", str(tmp_path / "o"), "--set", "start.x=-1.5",
-            "--set", "start.z=-1.2", "--set", "start.phi_deg=-71.34")
+            "--set", "start.z=-1.2", "--set", "start.phi_deg=-71.34", "--set", "controller.search=false")
     assert r.returncode == 2, r.stderr
     assert r.stderr.count("\n") == 1 and "shares 0 identified corners" in r.stderr
 

@@ -144,6 +144,7 @@ def test_a_run_without_a_period_leaves_no_video(tmp_path):
     out.mkdir()
     (out / "video.mp4").write_bytes(b"an older run's video")
     rc = cli.main(["run", DIRECT, "--out", str(out), "--set", "sensing=points", "--set", "start.phi_deg=89",
+                   "--set", "controller.search=false",
                    "--video", "--quiet", "--no-plots"])
     assert rc == cli.EXIT_BAD_INPUT  # too_few_features at the start: no control period ran
     assert not (out / "video.mp4").exists() and not list(out.glob("*.mp4"))

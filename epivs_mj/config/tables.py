@@ -29,7 +29,9 @@ class StartSpec:
     x: float = _f(-1.0, "lateral position x1 (m)", ge=-MAX_START_M, le=MAX_START_M)
     z: float = _f(-3.0, "forward position z1 (m); the start must be behind the target, by at "
                   "least 0.1 m", ge=-MAX_START_M, le=-0.1)
-    phi_deg: float = _f(0.0, "heading phi1 (deg)", gt=-90.0, lt=90.0)
+    phi_deg: float = _f(0.0, "heading phi1 (deg), any heading; a start whose view shares too few "
+                        "features with the target's turns on the spot to find it first "
+                        "(controller.search)", gt=-180.0, le=180.0)
 
     @property
     def pose(self) -> Pose:

@@ -8,7 +8,8 @@ of ``log.csv``; a last row holds the final state. The run ends with one of ``STO
 ``physics_warning``, ``diverged`` (moving away from the target, ``limits.diverge_*``),
 ``interrupted``, ``error``, ``lost_key`` and ``teach_failed`` (route runs),
 ``stopped_short`` (the law's stop condition met while the current image is still far from the
-target image, see ``controller.stop_image_px``), or ``write_failed`` (log.csv or timing.csv could
+target image, see ``controller.stop_image_px``), ``target_not_found`` (a search turn,
+``run.search``, saw no view of the target in a whole turn), or ``write_failed`` (log.csv or timing.csv could
 not be written: a full disk, an I/O error; its message names the file and the error).
 
 The loop drives a course (``epivs_mj.route.course``): its targets in order under its law. The
@@ -32,15 +33,16 @@ import numpy as np
 
 from epivs_mj.config.keys import RouteError
 from epivs_mj.config.scenario import Scenario, dumps
-from epivs_mj.geometry import Pose
 from epivs_mj.laws import needs_of
 from epivs_mj.laws.command import Command
 from epivs_mj.laws.law import Law
 from epivs_mj.laws.smc import AlignedStartError
 from epivs_mj.outputs import record
-from epivs_mj.route.course import Course, course_of, log_columns
+from epivs_mj.route.course import course_of, log_columns
 from epivs_mj.route.teach import TeachError
-from epivs_mj.run.faults import Occlusion, jittered_latency
+from epivs_mj.run.faults import Occlusion
+from epivs_mj.run.search import Search, searches
+from epivs_mj.run.state import RunState
 from epivs_mj.run.stats import Stats
 from epivs_mj.sensing.factory import make_sensing, render_worker_of
 from epivs_mj.sensing.reading import Failure, Problem, Reading, Sensing, SensingFailure
@@ -50,15 +52,14 @@ from epivs_mj.world.plants import make_plant
 if TYPE_CHECKING:
     from epivs_mj.world.render_worker import RenderWorker
 
+#: The start's failures after which a start that sees the target (too little of it) searches on.
+SEARCHED = (Failure.TOO_FEW_FEATURES, Failure.DEGENERATE_GEOMETRY)
+
 #: Every ``stop_reason`` a run can end with (docs/scenarios.md, "Stop reasons").
 STOP_REASONS = ("converged", "timeout", "aligned_start", "too_few_features", "lost_features",
                 "degenerate_geometry", "invalid_epipole", "left_workspace", "physics_warning",
                 "diverged", "interrupted", "error", "lost_key", "teach_failed", "stopped_short",
-                "write_failed", "worker_lost")
-
-#: Consecutive periods without a usable epipole before the run stops with ``invalid_epipole``.
-MAX_HOLD_S = 1.0
-
+                "write_failed", "worker_lost", "target_not_found")
 
 def _advance(plant: Plant, pending: deque[tuple[int, float, float]], k: int, end: int) -> int:
     """Step the plant from step ``k`` to ``end``, applying the queued (due, v, w) commands as
@@ -85,46 +86,6 @@ def divergence(dist: float, start_dist: float, closest: float, limits) -> str:
                 f"limits.diverge_rise_m = {limits.diverge_rise_m:g} m")
     return ""
 
-
-
-class _RunState:
-    """The state of a run's clock and course between control periods (``Run``)."""
-
-    def __init__(self, scn: Scenario, dt: float, course: Course, occlusion: Occlusion,
-                 frng: np.random.Generator):
-        self.dt = dt
-        self.period = round(1.0 / (scn.camera.rate_hz * dt))  # plant steps per control period
-        self.lat = round(scn.camera.latency_s / dt)
-        self.n_end = round(scn.duration_s / dt)
-        self.max_hold = max(1, round(MAX_HOLD_S * scn.camera.rate_hz))
-        self.jitter = round(scn.faults.latency_jitter_s / dt)
-        self.course, self.occlusion = course, occlusion
-        self.frng = frng  # faults draw apart from the image noise
-        self.index = 0  # the course's current target
-        self.e13 = self.e31 = math.nan
-        self.reading = Reading()
-        self.start_dist = self.closest = math.nan
-        self.ahead: Callable | None = None
-        self.pending: deque[tuple[int, float, float]] = deque()
-        self.applied = 0  # queued commands the look-ahead applied (``RenderedSensing.ahead``)
-        self.k = 0  # plant steps since the start
-        self.holds = 0
-        self.due_last = 0
-
-    def retarget(self, pose: Pose, first: bool = False) -> None:
-        """The divergence guard measures from ``pose`` toward the current target: its start
-        distance at least the course's ``min_start_m``, and so the closest it came (but on the
-        first target, which starts from the true distance)."""
-        target = self.course.targets[self.index].pose
-        dist = math.hypot(pose.x - target.x, pose.z - target.z)
-        self.start_dist = max(dist, self.course.min_start_m)
-        self.closest = dist if first else self.start_dist
-
-    def queue(self, cmd: Command) -> None:
-        """Queue the period's command to fall due a latency (with its jitter) later, never before
-        the one queued last."""
-        self.due_last = max(self.due_last, self.k + jittered_latency(self.lat, self.jitter, self.frng))
-        self.pending.append((self.due_last, cmd.v, cmd.w))
 
 
 class Run:
@@ -231,7 +192,7 @@ class Run:
             if stop:
                 return stop
 
-    def _start(self, plant: Plant, rng: np.random.Generator, stats: Stats) -> _RunState:
+    def _start(self, plant: Plant, rng: np.random.Generator, stats: Stats) -> RunState:
         """Place the robot, take the start images (I3, I1, the first I2) and start the law toward
         the course's first target."""
         scn = self.scn
@@ -252,25 +213,41 @@ class Run:
         law = self._law = course.law
         sensing.needs = law.needs
         course.aim(0, sensing, self.video)
-        try:
-            e13, e31 = sensing.start(start)
-        except SensingFailure as exc:
-            lost = course.lost(0, str(exc)) if exc.kind is Failure.TOO_FEW_FEATURES else None
-            if lost is None:
-                raise
-            raise lost from None
-        stats.e13, stats.e31 = e13, e31
-        reading = sensing.measure(start)
-        course.begin(0, 0.0, e13, e31, reading)
-        run = _RunState(scn, plant.timestep, course, occ, np.random.default_rng([scn.seed, 1]))
-        run.e13, run.e31, run.reading = e13, e31, reading
+        run = RunState(scn, plant.timestep, course, occ, np.random.default_rng([scn.seed, 1]))
         run.retarget(start, first=True)
         # With a latency of a period or more, frame k + 1 depends only on commands already queued
         # at t_k: the sensing may render it while it measures frame k (``RenderedSensing.ahead``).
         run.ahead = getattr(sensing, "ahead", None) if run.lat >= run.period else None
+        first = None
+        if searches(scn):
+            sensing.take_target(start)  # I3 first: the search compares each view with it
+            first = sensing.view(start)
+            if not first.enough:  # the law starts where the search finds the target's view
+                run.search = Search(scn, first)
+                return run
+        try:
+            e13, e31 = sensing.start(start)
+            self._begin(run, stats, e13, e31, sensing.measure(start), 0.0)
+        except SensingFailure as exc:
+            if first is not None and exc.kind in SEARCHED:  # the target at the edge of the view
+                run.search = Search(scn, first)
+                return run
+            lost = course.lost(0, str(exc)) if exc.kind is Failure.TOO_FEW_FEATURES else None
+            if lost is None:
+                raise
+            raise lost from None
         return run
 
-    def _period(self, run: _RunState, plant: Plant, log: record.LogWriter,
+    def _begin(self, run: RunState, stats: Stats, e13: float, e31: float, reading: Reading,
+               t: float) -> None:
+        """Start the law toward the course's first target at sim time ``t`` (its clock's zero)
+        from the constant epipoles and the first reading."""
+        stats.e13, stats.e31 = e13, e31
+        run.course.begin(0, 0.0, e13, e31, reading)
+        run.e13, run.e31, run.reading = e13, e31, reading
+        run.t0 = t
+
+    def _period(self, run: RunState, plant: Plant, log: record.LogWriter,
                 stats: Stats) -> tuple[str, str] | None:
         """Measure, control and record the period starting at step ``run.k``; the stop of the
         run, if this period ends it."""
@@ -283,14 +260,23 @@ class Run:
                 _advance(plant, queued, run.k, run.k + run.period)
                 run.ahead(plant.qpos())
             run.applied = len(run.pending) - len(queued)
+        if run.search is not None:
+            return self._searching(run, plant, log, stats, t)
         if run.k > 0:
             if scn.faults.drop_prob > 0.0 and run.frng.random() < scn.faults.drop_prob:
                 run.reading = Reading(problem="frame dropped", kind=Problem.DROPPED)
             else:
                 sensing.needs = law.needs  # a law may ask for more in one step than another
                 run.reading = sensing.measure(plant.pose())
+        return self._control(run, plant, log, stats, t)
+
+    def _control(self, run: RunState, plant: Plant, log: record.LogWriter, stats: Stats,
+                 t: float) -> tuple[str, str] | None:
+        """The law's command on the period's reading at sim time ``t`` (the law's clock counts from
+        ``run.t0``), recorded and queued; the stop of the run, if this period ends it."""
+        scn, sensing, law = self.scn, self.sensing, run.course.law
         c0 = time.perf_counter()
-        cmd = law(t, run.reading)
+        cmd = law(t - run.t0, run.reading)
         while law.reached:  # on to the course's next target, without stopping
             cmd = self._next_target(run, plant, stats, t)
         stats.target_index = run.index
@@ -313,7 +299,33 @@ class Run:
         run.queue(cmd)
         return None
 
-    def _next_target(self, run: _RunState, plant: Plant, stats: Stats, t: float) -> Command:
+    def _searching(self, run: RunState, plant: Plant, log: record.LogWriter, stats: Stats,
+                   t: float) -> tuple[str, str] | None:
+        """A period of the search turn (``run.search``): the law's first when the view holds the
+        target's (I1 taken there), else one row of mode ``search``."""
+        search = run.search
+        view = search.first if run.k == 0 else self.sensing.view(plant.pose())
+        if run.k > 0 and search.found(view):
+            run.search = None
+            self._begin(run, stats, *self.sensing.start_here(plant.pose()), t)
+            run.retarget(plant.pose(), first=True)
+            return self._control(run, plant, log, stats, t)
+        if search.exhausted():
+            return "target_not_found", search.message()
+        cmd = search.command()
+        stats.commanded(t, cmd)
+        self._row(log, t, plant, cmd, Reading(n23=view.shared), math.nan, math.nan, 0.0, stats,
+                  matched=False)
+        if self.video is not None:
+            self.video.record(t, plant.pose(), cmd, run.reading)
+        if run.k >= run.n_end:
+            return "timeout", f"duration_s = {self.scn.duration_s:g} s reached"
+        if self.should_stop():
+            return "interrupted", "stopped by a signal"
+        run.queue(cmd)
+        return None
+
+    def _next_target(self, run: RunState, plant: Plant, stats: Stats, t: float) -> Command:
         """The current target is reached at time ``t``: start the law toward the next (the
         sensing's ``retarget``, which may end the run: ``lost_key``); its first command."""
         stats.reached(run.index, t)
@@ -326,7 +338,7 @@ class Run:
         run.retarget(plant.pose())
         return cmd
 
-    def _stopped(self, run: _RunState, stats: Stats, t: float) -> tuple[str, str]:
+    def _stopped(self, run: RunState, stats: Stats, t: float) -> tuple[str, str]:
         """The law's stop holds at time ``t``: converged, or stopped short of the target image."""
         lim = self.scn.controller.stop_image_px
         match = self.sensing.target_match_px() if lim > 0.0 else math.nan
@@ -337,7 +349,7 @@ class Run:
         stats.reached(run.index, t)
         return "converged", run.course.law.stop_message
 
-    def _lost(self, run: _RunState) -> tuple[str, str]:
+    def _lost(self, run: RunState) -> tuple[str, str]:
         """A second of periods without a usable epipole: why (the target's view lost, too few
         features, or no epipole)."""
         r = run.reading
@@ -348,7 +360,7 @@ class Run:
         return ("lost_features" if r.kind & Problem.TOO_FEW else "invalid_epipole",
                 r.problem or "no usable epipole for a second")
 
-    def _advance(self, run: _RunState, plant: Plant, stats: Stats) -> tuple[str, str] | None:
+    def _advance(self, run: RunState, plant: Plant, stats: Stats) -> tuple[str, str] | None:
         """Step the plant through the period under the queued commands; the stop of the run when
         the simulation's guards end it."""
         if run.ahead is not None:  # the period was stepped above: this command falls due after it
@@ -379,11 +391,14 @@ class Run:
         return None
 
     def _row(self, log: record.LogWriter, t: float, plant: Plant, cmd, reading, e13: float,
-             e31: float, control_ms: float, stats: Stats) -> None:
+             e31: float, control_ms: float, stats: Stats, matched: bool = True) -> None:
+        """One row of log.csv and timing.csv (``matched``: the reading counts in the fewest
+        matches of metrics.json; a search's does not)."""
         pose = plant.pose()
         wl_c, wr_c, wl, wr = plant.wheel_speeds()
         stats.add(cmd)
-        stats.matched(reading)
+        if matched:
+            stats.matched(reading)
         log.write({
             "t": t, "x": pose.x, "z": pose.z, "phi": pose.phi, "v": cmd.v, "w": cmd.w,
             "v_raw": cmd.v_raw, "w_raw": cmd.w_raw, "step": cmd.step, "mode": cmd.mode,

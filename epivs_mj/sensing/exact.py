@@ -8,7 +8,7 @@ import math
 import numpy as np
 
 from epivs_mj.geometry import TARGET, Camera, Pose, epipole
-from epivs_mj.sensing.reading import NAN, Reading, rms_distance
+from epivs_mj.sensing.reading import NAN, Reading, TargetView, believed_view, rms_distance
 from epivs_mj.vision.measures import EPIPOLES_ONLY, scale_error, zoom_shift
 
 
@@ -20,8 +20,9 @@ class ExactSensing:
     worker_restarts = 0
 
     def __init__(self, camera: Camera, noise_px: float = 0.0, rng: np.random.Generator | None = None,
-                 points: np.ndarray | None = None):
+                 points: np.ndarray | None = None, believed: Camera | None = None):
         self.camera = camera
+        self.believed = believed or camera  # the law's camera: the search's rule (``view``)
         self.scene_points = points  # for ``target_match_px`` only (no image is made of them)
         self.alpha = camera.alpha
         self.x0 = camera.principal_px[0]
@@ -41,6 +42,19 @@ class ExactSensing:
     def start(self, c1: Pose) -> tuple[float, float]:
         self._c1, self._ar = c1, None
         return self._e(c1, self.target), self._e(self.target, c1)
+
+    def take_target(self, c1: Pose) -> None:
+        """Nothing to take: the target's pose is known."""
+
+    def view(self, c2: Pose) -> TargetView:
+        """``reading.believed_view`` of the scene's points (enough, without them: no search)."""
+        if self.scene_points is None:
+            return TargetView(enough=True)
+        return believed_view(self.believed, c2, self.target, self.scene_points, 8)
+
+    def start_here(self, c2: Pose) -> tuple[float, float, Reading]:
+        e13, e31 = self.start(c2)
+        return e13, e31, self.measure(c2)
 
     def retarget(self, key) -> tuple[float, float, Reading]:
         self.target = key.pose

@@ -9,6 +9,7 @@ import numpy as np
 
 from epivs_mj.config import auto
 from epivs_mj.config.scenario import Scenario
+from epivs_mj.geometry import Camera
 from epivs_mj.sensing.exact import ExactSensing
 from epivs_mj.sensing.points import PointsSensing, paper_points
 from epivs_mj.sensing.reading import Sensing
@@ -35,14 +36,16 @@ def make_sensing(scn: Scenario, plant: Plant, rng: np.random.Generator,
     ``render_worker.for_scenario``), which it owns from now on. ``needs``: the most the run's law
     may ask of it (``laws.needs_of``): exact sensing keeps the scene's points for a zoom."""
     cam = scn.camera.camera
+    c = scn.controller
+    believed = Camera(cam.width, cam.height, c.focal_mm, c.pixel_um)  # the search's rule (``view``)
     if scn.sensing == "exact":
-        want = scn.controller.stop_image_px > 0.0 or needs.scale or scn.route.active
+        want = c.stop_image_px > 0.0 or needs.scale or scn.route.active or c.search
         points = point_cloud(scn) if want else None
-        return ExactSensing(cam, scn.camera.noise_px, rng, points)
+        return ExactSensing(cam, scn.camera.noise_px, rng, points, believed)
     if scn.sensing == "points":
         est = auto.points_estimator(scn.vision.estimator, scn.route.active)
         return PointsSensing(cam, point_cloud(scn), scn.camera.noise_px, rng, method=est,
-                             alpha_e=scn.controller.alpha_e)
+                             alpha_e=c.alpha_e, believed=believed)
     if worker == "auto":
         worker = render_worker_of(scn)  # first: it starts while the vision imports
     try:

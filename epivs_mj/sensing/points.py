@@ -15,6 +15,8 @@ from epivs_mj.sensing.reading import (
     Failure,
     Reading,
     SensingFailure,
+    TargetView,
+    believed_view,
     problem_of,
     rms_distance,
     zoom_fields,
@@ -56,8 +58,9 @@ class PointsSensing:
 
     def __init__(self, camera: Camera, points: np.ndarray, noise_px: float = 0.0,
                  rng: np.random.Generator | None = None, method: str = "8point",
-                 min_points: int = 8, alpha_e: float = math.nan):
+                 min_points: int = 8, alpha_e: float = math.nan, believed: Camera | None = None):
         self.camera = camera
+        self.believed = believed or camera  # the law's camera: the search's rule (``view``)
         self.points = np.asarray(points, dtype=float)
         self.noise = noise_px
         self.rng = rng or np.random.default_rng(0)
@@ -92,12 +95,31 @@ class PointsSensing:
             return PairEstimate(NAN, NAN, len(pa), 0, False, "too few correspondences")
         return pair_epipoles(pa, pb, self.method, alpha=self.alpha_e)
 
-    def start(self, c1: Pose) -> tuple[float, float]:
+    def take_target(self, c1: Pose) -> None:
+        """Take I3 (its noise drawn now, as ``start`` would, before I1's)."""
         self._i3 = self.image(self.target)
-        self._i1 = self.image(c1)
-        self._ar = None
         if self._i3[1].sum() < self.min_points:
             raise SensingFailure(Failure.TOO_FEW_FEATURES, "the target image sees too few points")
+
+    def view(self, c2: Pose) -> TargetView:
+        """``reading.believed_view`` of the points: the same rule as exact sensing's, less the
+        points an occlusion (``faults.occlusion_box``) hides in the current image."""
+        pts = self.points
+        if self.occlusion is not None:
+            uv, vis = self.camera.project(c2, pts)
+            pts = pts[self.occlusion.mask(uv, vis) | ~vis]  # hidden: in view and under the box
+        return believed_view(self.believed, c2, self.target, pts, self.min_points)
+
+    def start_here(self, c2: Pose) -> tuple[float, float, Reading]:
+        e13, e31 = self.start(c2)
+        return e13, e31, self.measure(c2)
+
+    def start(self, c1: Pose) -> tuple[float, float]:
+        """Take I3 (unless ``take_target`` took it) and I1 at ``c1``; (e13, e31)."""
+        if self._i3 is None:
+            self.take_target(c1)
+        self._i1 = self.image(c1)
+        self._ar = None
         if self._i1[1].sum() < self.min_points:
             raise SensingFailure(Failure.TOO_FEW_FEATURES, "the initial image sees too few points")
         p13 = self._pair(*self._matched(self._i1, self._i3))

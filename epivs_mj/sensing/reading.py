@@ -14,7 +14,7 @@ from typing import NamedTuple, Protocol
 
 import numpy as np
 
-from epivs_mj.geometry import Pose
+from epivs_mj.geometry import Camera, Pose
 from epivs_mj.vision.fundamental import TOO_FEW, PairEstimate
 from epivs_mj.vision.measures import Needs, zoom_shift
 
@@ -113,6 +113,30 @@ class SensingFailure(RuntimeError):
         return self.kind.value
 
 
+class TargetView(NamedTuple):
+    """What the current view shares with the target image I3 (``Sensing.view``, the search turn of
+    ``run.search``): how many features, where they lie (mean image x of them, px from the image
+    centre; NaN with none) and whether they are enough to start the law from (``enough``)."""
+
+    shared: int = 0
+    side_px: float = NAN
+    enough: bool = False
+
+
+def believed_view(believed: Camera, c2: Pose, target: Pose, points: np.ndarray,
+                  min_n: int) -> TargetView:
+    """The rule of the ideal sensings (exact, points): the scene's ``points`` that the believed
+    camera sees from the ``target`` and also sees from ``c2`` (in front of it, inside its image);
+    ``enough`` from ``min_n`` of them on. The believed camera, not the true one: the law knows no
+    other, and so the rule is the same for both sensings whatever the calibration error."""
+    u3, v3 = believed.project(target, points)
+    u2, v2 = believed.project(c2, points)
+    both = v3 & v2
+    n = int(both.sum())
+    side = float(np.mean(u2[both, 0])) if n else NAN
+    return TargetView(n, side, n >= min_n)
+
+
 def problem_of(p23: PairEstimate, *others: PairEstimate | None) -> Problem:
     """The ``Problem`` flags of a period's pairs: I2-I3 (``p23``) and the ``others`` it estimated
     (None: not estimated this period)."""
@@ -145,6 +169,18 @@ class Sensing(Protocol):
 
     def store_aligned(self) -> None:
         """Keep the last current image as I2ar (end of step 1, eq. 22)."""
+
+    def take_target(self, c1: Pose) -> None:
+        """Take I3 at the target (the plant back at ``c1`` after); ``start`` then keeps it.
+        ``SensingFailure(Failure.TOO_FEW_FEATURES)`` when I3 itself holds too few features."""
+
+    def view(self, c2: Pose) -> TargetView:
+        """What the current view at ``c2`` shares with I3 (after ``take_target``): the search
+        turn's (``run.search``). Draws no noise: a start that sees the target runs as without it."""
+
+    def start_here(self, c2: Pose) -> tuple[float, float, Reading]:
+        """The search found the target's view: the last ``view``'s image becomes I1 (the plant is
+        not moved); (e13, e31) and that image's reading as the first I2."""
 
     def retarget(self, key) -> tuple[float, float, Reading]:
         """Route runs (``epivs_mj.route.teach``): the next segment. The last current image becomes I1

@@ -43,7 +43,15 @@ import numpy as np
 from epivs_mj.config import auto
 from epivs_mj.config.scenario import Scenario, estimator_of
 from epivs_mj.geometry import TARGET, Pose
-from epivs_mj.sensing.reading import Failure, Reading, SensingFailure, problem_of, rms_distance, zoom_fields
+from epivs_mj.sensing.reading import (
+    Failure,
+    Reading,
+    SensingFailure,
+    TargetView,
+    problem_of,
+    rms_distance,
+    zoom_fields,
+)
 from epivs_mj.vision.detection import centred
 from epivs_mj.vision.fundamental import NO_PARALLAX, PairEstimate, pair_epipoles
 from epivs_mj.vision.identification import detect_identified
@@ -123,6 +131,7 @@ class RenderedSensing:
         self._ar: Corners | None = None
         self._last: dict[str, tuple[float, float]] = {}
         self._first = False
+        self._taken = False  # I3 taken (``take_target``)
         self._match = NAN
         self.needs = EPIPOLES_ONLY  # set by the loop from the law (``measures.Needs``)
         self.worker = render_worker.for_scenario(scn, plant.timestep) if worker == "auto" else worker
@@ -234,6 +243,16 @@ class RenderedSensing:
         ticket = self._with_worker(lambda w: w.submit(qpos), t)
         self._now, self._next = (None, None) if self.worker is None else (self._next, ticket)
 
+    def _frame(self) -> np.ndarray:
+        """The current image: the frame rendered during the last period when there is one
+        (``ahead``), else rendered now."""
+        img = None
+        if self._now is not None:  # rendered during the last period (render_ms: the wait for it)
+            now, self._now = self._now, None
+            img = self._with_worker(lambda w: w.result(now), self._clock())
+            img = None if img is None else self._painted(img)
+        return self._render() if img is None else img
+
     def close(self) -> None:
         """Stop the render worker, if any."""
         if self.worker is not None:
@@ -242,26 +261,69 @@ class RenderedSensing:
 
     # -- the Sensing protocol ----------------------------------------------------------------
 
-    def start(self, c1: Pose) -> tuple[float, float]:
-        """Render I3 at the target (or take ``target_image``) and I1 at ``c1``; return (e13, e31)
-        from the I1-I3 pair."""
+    def take_target(self, c1: Pose) -> None:
+        """Render I3 at the target (or take ``target_image``), the plant reset at ``c1`` after;
+        ``TOO_FEW_FEATURES`` when it has fewer than ``min_corners`` identified corners."""
         if self.target_image is None:
             self.plant.reset(TARGET)
             i3 = detect_identified(self._render(), self.prm)
         else:
             i3 = detect_identified(self.target_image, self.prm)
         self.plant.reset(c1)  # exactly a fresh reset at C1: set_pose resets the whole state
+        if len(i3) < self.min_n:
+            raise SensingFailure(
+                Failure.TOO_FEW_FEATURES, f"the target image I3 has {len(i3)} identified corners, "
+                f"fewer than vision.min_corners = {self.min_n}: the patterns are not in view")
+        self._i3 = self._measured(np.fromiter(i3, int, len(i3)), np.array(list(i3.values())))
+        self._taken = True
+
+    def start(self, c1: Pose) -> tuple[float, float]:
+        """Render I3 at the target (unless ``take_target`` took it) and I1 at ``c1``; return
+        (e13, e31) from the I1-I3 pair."""
+        if not self._taken:
+            self.take_target(c1)
+        self.plant.reset(c1)  # exactly a fresh reset at C1: set_pose resets the whole state
+        return self._initial(self._render())
+
+    def view(self, c2: Pose) -> TargetView:
+        """Render the current image (the frame in flight, if any) and count its identified corners
+        that I3 holds too: ``enough`` from ``vision.min_corners`` on (no noise drawn)."""
+        del c2
+        img = self._frame()
+        self.last_image = img
+        ids = detect_identified(img, self.prm)
+        known = set(self._i3.ids.tolist())
+        shared = [i for i in ids if i in known]
+        side = NAN
+        if shared:
+            pts = centred(np.array([ids[i] for i in shared], dtype=float).reshape(-1, 2),
+                          self.cam.width, self.cam.height)
+            side = float(np.mean(pts[:, 0]))
+        return TargetView(len(shared), side, len(shared) >= self.min_n)
+
+    def start_here(self, c2: Pose) -> tuple[float, float, Reading]:
+        """The last ``view``'s image becomes I1 and the first I2 (as ``start`` and the first
+        ``measure`` take them at C1)."""
+        del c2
+        img = self.last_image
+        e13, e31 = self._initial(img)
+        t0 = time.perf_counter()
+        self.tracker.update(img)
+        self._i2 = self._measured(self.tracker.ids, self.tracker.pts)
+        return e13, e31, self._read(t0, t0, time.perf_counter())
+
+    def _initial(self, img: np.ndarray) -> tuple[float, float]:
+        """I1 from ``img`` (the tracker starts on it); (e13, e31) from the I1-I3 pair."""
         self.tracker = Tracker(self.prm)
-        self.tracker.start(self._render())
+        self.tracker.start(img)
         self._last = {}
         self._ar = None
         self._first = True
-        for what, n in (("target image I3", len(i3)), ("initial image I1", len(self.tracker))):
-            if n < self.min_n:
-                raise SensingFailure(
-                    Failure.TOO_FEW_FEATURES, f"the {what} has {n} identified corners, fewer than "
-                    f"vision.min_corners = {self.min_n}: the patterns are not in view")
-        self._i3 = self._measured(np.fromiter(i3, int, len(i3)), np.array(list(i3.values())))
+        n = len(self.tracker)
+        if n < self.min_n:
+            raise SensingFailure(
+                Failure.TOO_FEW_FEATURES, f"the initial image I1 has {n} identified corners, fewer "
+                f"than vision.min_corners = {self.min_n}: the patterns are not in view")
         self._i1 = self._measured(self.tracker.ids, self.tracker.pts)
         shared = len(np.intersect1d(self._i1.ids, self._i3.ids, assume_unique=True))
         if shared < self.min_n:
@@ -297,14 +359,8 @@ class RenderedSensing:
         """Render I2 and measure; ``c2`` (the true pose) is not used."""
         del c2
         t0 = time.perf_counter()
-        img = None
-        if self._now is not None:  # rendered during the last period (render_ms: the wait for it)
-            now, self._now = self._now, None
-            img = self._with_worker(lambda w: w.result(now), self._clock())
-            img = None if img is None else self._painted(img)
-        if img is None:
-            img = self._render()
-        self.last_image = img  # the current image I2, kept for run videos (epivs_mj.outputs.video)
+        # the current image I2, kept for run videos (epivs_mj.outputs.video)
+        img = self.last_image = self._frame()
         t1 = time.perf_counter()
         self.tracker.update(img)
         t2 = time.perf_counter()
