@@ -59,3 +59,19 @@ def render_backend() -> str:
         return select_backend()
     except RenderBackendError as exc:  # pragma: no cover - depends on the machine
         pytest.skip(str(exc))
+
+
+@pytest.fixture
+def workers(monkeypatch):
+    """Every RenderWorker made during the test (tests of the render worker and its faults)."""
+    from epivs_mj.world import render_worker
+
+    made = []
+    init = render_worker.RenderWorker.__init__
+
+    def record(self, *a, **k):
+        init(self, *a, **k)
+        made.append(self)
+
+    monkeypatch.setattr(render_worker.RenderWorker, "__init__", record)
+    return made

@@ -23,20 +23,6 @@ LAB = SCENARIOS / "rendered" / "lab_direct.toml"
 pytestmark = pytest.mark.usefixtures("render_backend")
 
 
-@pytest.fixture
-def workers(monkeypatch):
-    """Every RenderWorker made during the test."""
-    made = []
-    init = render_worker.RenderWorker.__init__
-
-    def record(self, *a, **k):
-        init(self, *a, **k)
-        made.append(self)
-
-    monkeypatch.setattr(render_worker.RenderWorker, "__init__", record)
-    return made
-
-
 def _gone(worker) -> bool:
     """The worker's process has exited and its shared memory is unlinked."""
     return (worker._proc is not None and not worker._proc.is_alive()

@@ -37,20 +37,6 @@ def undisturbed(tmp_path_factory) -> tuple[bytes, dict]:
     return (out / "log.csv").read_bytes(), m
 
 
-@pytest.fixture
-def workers(monkeypatch):
-    """Every RenderWorker made during the test."""
-    made = []
-    init = render_worker.RenderWorker.__init__
-
-    def record(self, *a, **k):
-        init(self, *a, **k)
-        made.append(self)
-
-    monkeypatch.setattr(render_worker.RenderWorker, "__init__", record)
-    return made
-
-
 def _gone(worker) -> bool:
     """The worker's process has exited and been reaped, and its shared memory is unlinked."""
     return (worker._proc is not None and worker._proc.exitcode is not None
