@@ -62,6 +62,7 @@ def test_a_start_facing_away_searches_then_converges(tmp_path):
     assert math.isfinite(float(log[len(search)]["e13"]))
     # the law's clock starts where the search ended: step 1 lasts T_s from there, not from 0
     assert m["t_step2_s"] >= found + 16.0 - 0.1
+    assert m["search_s"] == pytest.approx(found) and m["step1_s"] == pytest.approx(m["t_step2_s"] - found)
 
 
 def test_a_start_that_sees_the_target_does_not_search(tmp_path):

@@ -307,6 +307,7 @@ class Run:
         view = search.first if run.k == 0 else self.sensing.view(plant.pose())
         if run.k > 0 and search.found(view):
             run.search = None
+            stats.search_s = t
             self._begin(run, stats, *self.sensing.start_here(plant.pose()), t)
             run.retarget(plant.pose(), first=True)
             return self._control(run, plant, log, stats, t)

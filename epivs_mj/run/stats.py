@@ -26,6 +26,7 @@ class Stats:
         self._w_prev: float | None = None
         self.e13 = self.e31 = math.nan
         self.t_step2: float | None = None
+        self.search_s = 0.0  # when the law started: the end of a search turn (run.search), else 0
         self.t_e22ar: float | None = None
         self.path = self.reverse = 0.0
         self._last_pose: Pose | None = None
@@ -83,11 +84,13 @@ class Stats:
 
     def timing(self, converged: bool) -> dict[str, float | None]:
         """How long the law took: ``settle_s``, the time to its stop (None unless the run
-        converged); ``step1_s``, to the start of step 2 (None when step 2 never began); ``step2_s``,
-        from there to the stop."""
+        converged); ``search_s``, the search turn before the law started (0: none); ``step1_s``,
+        from the law's start to step 2 (None when step 2 never began); ``step2_s``, from there to
+        the stop."""
         settle = self.sim_time if converged else None
+        step1 = self.t_step2 - self.search_s if self.t_step2 is not None else None
         step2 = settle - self.t_step2 if settle is not None and self.t_step2 is not None else None
-        return {"step1_s": self.t_step2, "step2_s": step2, "settle_s": settle}
+        return {"search_s": self.search_s, "step1_s": step1, "step2_s": step2, "settle_s": settle}
 
     def metrics(self, scn: Scenario, reason: str, message: str, wall: float) -> dict:
         p, c = self.pose, self.course

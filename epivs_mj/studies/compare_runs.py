@@ -52,7 +52,7 @@ _NOT_CONDITIONS = frozenset((
     *GROUP_COLUMNS, "seed", *START_KEYS, "start.name", "converged", "stop_reason", "position_m",
     "heading_deg", "sim_time_s", "wall_time_s", "run_dir", "goal_reached", "message",
     "path_length_m", "path_ratio", "reverse_m", "min_target_matches", "max_abs_v", "max_abs_w",
-    "step1_s", "step2_s", "settle_s"))
+    "search_s", "step1_s", "step2_s", "settle_s"))
 NOT_MEASURED = "not measured in this sweep"
 
 
