@@ -245,7 +245,7 @@ class Run:
         stats.e13, stats.e31 = e13, e31
         run.course.begin(0, 0.0, e13, e31, reading)
         run.e13, run.e31, run.reading = e13, e31, reading
-        run.t0 = t
+        run.t0 = stats.search_s = t  # after a search turn, the law's clock starts where it ended
 
     def _period(self, run: RunState, plant: Plant, log: record.LogWriter,
                 stats: Stats) -> tuple[str, str] | None:
@@ -274,7 +274,7 @@ class Run:
                  t: float) -> tuple[str, str] | None:
         """The law's command on the period's reading at sim time ``t`` (the law's clock counts from
         ``run.t0``), recorded and queued; the stop of the run, if this period ends it."""
-        scn, sensing, law = self.scn, self.sensing, run.course.law
+        sensing, law = self.sensing, run.course.law
         c0 = time.perf_counter()
         cmd = law(t - run.t0, run.reading)
         while law.reached:  # on to the course's next target, without stopping
@@ -292,8 +292,12 @@ class Run:
         run.holds = run.holds + 1 if cmd.mode == "hold" else 0
         if run.holds >= run.max_hold:
             return self._lost(run)
+        return self._queued(run, cmd)
+
+    def _queued(self, run: RunState, cmd: Command) -> tuple[str, str] | None:
+        """The end of a period: the run's time is up or a signal stopped it, else ``cmd`` queued."""
         if run.k >= run.n_end:
-            return "timeout", f"duration_s = {scn.duration_s:g} s reached"
+            return "timeout", f"duration_s = {self.scn.duration_s:g} s reached"
         if self.should_stop():
             return "interrupted", "stopped by a signal"
         run.queue(cmd)
@@ -307,7 +311,6 @@ class Run:
         view = search.first if run.k == 0 else self.sensing.view(plant.pose())
         if run.k > 0 and search.found(view):
             run.search = None
-            stats.search_s = t
             self._begin(run, stats, *self.sensing.start_here(plant.pose()), t)
             run.retarget(plant.pose(), first=True)
             return self._control(run, plant, log, stats, t)
@@ -319,12 +322,7 @@ class Run:
                   matched=False)
         if self.video is not None:
             self.video.record(t, plant.pose(), cmd, run.reading)
-        if run.k >= run.n_end:
-            return "timeout", f"duration_s = {self.scn.duration_s:g} s reached"
-        if self.should_stop():
-            return "interrupted", "stopped by a signal"
-        run.queue(cmd)
-        return None
+        return self._queued(run, cmd)
 
     def _next_target(self, run: RunState, plant: Plant, stats: Stats, t: float) -> Command:
         """The current target is reached at time ``t``: start the law toward the next (the
