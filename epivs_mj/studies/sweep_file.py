@@ -24,6 +24,11 @@ A sweep file names a base scenario and what varies::
     z = -8.0
     phi_deg = 30.0
 
+    [[conditions]]                      # optional named conditions: each sets several keys
+    name = "webcam lens"                # at once (what a product [grid] cannot express); each
+    camera.distortion = [-0.25, 0, 0, 0, 0]   # runs with every grid combination and start, and
+    vision.undistort = "believed"       # its name fills the condition column
+
     [sets]                              # fixed overrides applied to every run
     controller.stop_px = 0.3
 
@@ -47,7 +52,8 @@ else:  # pragma: no cover
 
 from epivs_mj.config.scenario import ScenarioError, from_dict, schema_rows
 
-_TOP_KEYS = ("base", "name", "description", "repeats", "grid", "random", "starts", "sets")
+_TOP_KEYS = ("base", "name", "description", "repeats", "grid", "random", "starts", "conditions",
+             "sets")
 _RANDOM_KEYS = ("n", "seed", "x", "min_abs_x", "z", "heading_off_deg")
 _STARTS_KEYS = ("name", "x", "z", "phi_deg")
 #: The dotted keys that ``[random]`` and ``[[starts]]`` set.
@@ -93,6 +99,14 @@ class Start:
 
 
 @dataclass(frozen=True)
+class Condition:
+    """One ``[[conditions]]`` table: a name and the dotted keys it sets together."""
+
+    name: str
+    sets: dict[str, Any] = field(default_factory=dict)
+
+
+@dataclass(frozen=True)
 class Sweep:
     """A validated sweep file."""
 
@@ -106,6 +120,11 @@ class Sweep:
     random: RandomStarts | None = None
     sets: dict[str, Any] = field(default_factory=dict)
     starts: tuple[Start, ...] = ()
+    conditions: tuple[Condition, ...] = ()
+
+    def condition_list(self) -> list[Condition | None]:
+        """The ``[[conditions]]`` in file order; [None] when there are none."""
+        return list(self.conditions) or [None]
 
     def start_list(self) -> list[tuple[float, float, float, str] | None]:
         """(x, z, phi_deg, name) of every start: ``[[starts]]``, then random; [None] when neither."""
@@ -226,37 +245,68 @@ def load_sweep(path: str | Path) -> Sweep:
     for k, values in grid.items():
         if not isinstance(values, list) or not values:
             raise ScenarioError(f"{where}: grid.{k}: must be a non-empty list of values, got {values!r}")
+    conditions = _conditions(raw["conditions"], where) if "conditions" in raw else ()
     rnd = _random(raw["random"], where) if "random" in raw else None
     starts = _starts(raw["starts"], where) if "starts" in raw else ()
     if rnd is not None or starts:
-        clash = [k for k in START_KEYS if k in grid or k in tables["sets"]]
+        clash = [k for k in START_KEYS if k in grid or k in tables["sets"]
+                 or any(k in c.sets for c in conditions)]
         by = "[random]" if rnd is not None else "[[starts]]"
         if clash:
-            raise ScenarioError(f"{where}: {clash[0]}: set by {by}; remove it from [grid]/[sets]")
+            raise ScenarioError(f"{where}: {clash[0]}: set by {by}; remove it from "
+                                "[grid]/[sets]/[[conditions]]")
+    for c in conditions:
+        both = [k for k in c.sets if k in grid]
+        if both:
+            raise ScenarioError(f"{where}: conditions {c.name!r}: {both[0]} is in [grid] too")
     sw = Sweep(path=path, base=base, base_data=base_data, name=raw.get("name", path.stem),
                description=raw.get("description", ""),
                repeats=_int(raw.get("repeats", 1), where, "repeats", 1),
-               grid=grid, random=rnd, sets=tables["sets"], starts=starts)
+               grid=grid, random=rnd, sets=tables["sets"], starts=starts, conditions=conditions)
     _check_values(sw, where)
     return sw
 
 
 def _dotted_tables(raw: dict, where: str) -> dict[str, dict[str, Any]]:
     """``[grid]`` and ``[sets]`` as dotted keys, each a key of the scenario schema."""
-    known = {row[0] for row in schema_rows()}
     tables = {}
     for t in ("grid", "sets"):
         if t in raw and not isinstance(raw[t], dict):
             raise ScenarioError(f"{where}: {t}: must be a table")
-        tables[t] = _flatten(raw.get(t, {}))
-        for k in tables[t]:
-            if k not in known:
-                import difflib
-
-                near = difflib.get_close_matches(k, known, n=1)
-                hint = f" (did you mean '{near[0]}'?)" if near else ""
-                raise ScenarioError(f"{where}: {t}.{k}: unknown scenario key{hint}")
+        tables[t] = _known(_flatten(raw.get(t, {})), where, t)
     return tables
+
+
+def _known(dotted: dict[str, Any], where: str, table: str) -> dict[str, Any]:
+    """``dotted`` when each key is a key of the scenario schema; else a one-line error."""
+    known = {row[0] for row in schema_rows()}
+    for k in dotted:
+        if k not in known:
+            import difflib
+
+            near = difflib.get_close_matches(k, known, n=1)
+            hint = f" (did you mean '{near[0]}'?)" if near else ""
+            raise ScenarioError(f"{where}: {table}.{k}: unknown scenario key{hint}")
+    return dotted
+
+
+def _conditions(raw: Any, where: str) -> tuple[Condition, ...]:
+    """``[[conditions]]``: a non-empty array of tables, each a unique name and scenario keys."""
+    if not isinstance(raw, list) or not raw or not all(isinstance(t, dict) for t in raw):
+        raise ScenarioError(f"{where}: conditions: must be a non-empty array of tables "
+                            "([[conditions]])")
+    out: list[Condition] = []
+    for i, t in enumerate(raw):
+        name = t.get("name")
+        if not isinstance(name, str) or not name:
+            raise ScenarioError(f"{where}: conditions[{i}].name: must be a non-empty string, got "
+                                f"{name!r}")
+        if any(c.name == name for c in out):
+            raise ScenarioError(f"{where}: conditions[{i}].name: {name!r} is given twice")
+        sets = _known(_flatten({k: v for k, v in t.items() if k != "name"}), where,
+                      f"conditions[{i}]")
+        out.append(Condition(name, sets))
+    return tuple(out)
 
 
 def _check_values(sw: Sweep, where: str) -> None:
@@ -266,6 +316,8 @@ def _check_values(sw: Sweep, where: str) -> None:
     for k, values in sw.grid.items():
         for v in values:
             from_dict(overridden(base_plus_sets, {k: v}), f"{where}: grid {k} = {cell(v)}")
+    for c in sw.conditions:
+        from_dict(overridden(base_plus_sets, c.sets), f"{where}: conditions {c.name!r}")
     for i, s in enumerate(sw.starts):
         over = dict(zip(START_KEYS, (s.x, s.z, s.phi_deg), strict=True))
         from_dict(overridden(base_plus_sets, over), f"{where}: starts[{i}]")

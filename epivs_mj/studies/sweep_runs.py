@@ -1,11 +1,12 @@
 """The runs of a sweep: its jobs, running them, and ``DIR/results.csv``.
 
-Job order: grid combinations (``itertools.product`` in file order), then starts (``[[starts]]`` in
-file order, then the random ones), then repeats. Each run writes ``DIR/runs/<run_id>`` as
-``epivs-mj run`` does; ``run_id`` is the job index and a short hash of the resolved scenario, so
-re-running a sweep into the same DIR skips every run whose folder already has a ``metrics.json``
-(resume). ``DIR/results.csv`` (one row per run, in job order) is rewritten atomically after every
-completed run. The runs go through ``studies.executor`` (local worker processes or Dask).
+Job order: grid combinations (``itertools.product`` in file order), then ``[[conditions]]`` (file
+order), then starts (``[[starts]]`` in file order, then the random ones), then repeats. Each run
+writes ``DIR/runs/<run_id>`` as ``epivs-mj run`` does; ``run_id`` is the job index and a short
+hash of the resolved scenario, so re-running a sweep into the same DIR skips every run whose
+folder already has a ``metrics.json`` (resume). ``DIR/results.csv`` (one row per run, in job
+order) is rewritten atomically after every completed run. The runs go through
+``studies.executor`` (local worker processes or Dask).
 
 A combination that the scenario rejects (e.g. a rate whose period is not a whole number of
 timesteps) or a run that fails is a row with ``stop_reason = error`` and a ``message``; the sweep
@@ -77,8 +78,11 @@ def make_jobs(sw: Sweep, out: Path) -> list[Job]:
     starts = sw.start_list()
     base = overridden(sw.base_data, sw.sets)
     jobs = []
-    for combo, start, r in itertools.product(combos, starts, range(sw.repeats)):
+    for combo, cond, start, r in itertools.product(combos, sw.condition_list(), starts,
+                                                   range(sw.repeats)):
         over = dict(zip(keys, combo, strict=True))
+        if cond is not None:
+            over.update(cond.sets)
         if start is not None:
             over.update(zip(START_KEYS, start[:3], strict=True))
         data = overridden(base, over)
@@ -96,7 +100,10 @@ def make_jobs(sw: Sweep, out: Path) -> list[Job]:
             digest = _short_hash(json.dumps(over, sort_keys=True, default=str) + f"seed={seed}")
         run_id = f"{index:04d}-{digest}"
         st = data.get("start", {})
-        params = {k: cell(v) for k, v in over.items() if k not in START_KEYS}
+        params = {k: cell(v) for k, v in over.items() if k not in START_KEYS
+                  and (cond is None or k not in cond.sets)}
+        if cond is not None:
+            params["condition"] = cond.name
         params["seed"] = seed
         for k in START_KEYS:  # a route starts at the route's start: no [start] to report
             params[k] = "" if scn is not None and scn.route.active else (
@@ -176,8 +183,9 @@ def columns(sw: Sweep) -> list[str]:
     """results.csv header: grid keys (file order), seed and start (``start.name`` with
     ``[[starts]]``), then the result columns."""
     grid = [k for k in sw.grid if k not in START_COLUMNS]
+    cond = ["condition"] if sw.conditions else []
     named = ["start.name"] if sw.starts else []
-    return grid + list(START_COLUMNS) + named + list(RESULT_COLUMNS)
+    return grid + cond + list(START_COLUMNS) + named + list(RESULT_COLUMNS)
 
 
 def results_csv(cols: list[str], rows: list[dict]) -> str:
