@@ -87,6 +87,19 @@ class Camera:
         return uv, visible
 
 
+def lens_reach(dist) -> float:
+    """The largest normalised radius the radial part of OpenCV's lens model, r (1 + k1 r^2 +
+    k2 r^4 + k3 r^6) with ``dist`` = [k1, k2, p1, p2, k3], reaches while it grows, out to r = 20
+    (87 deg off axis): a frame whose corners lie farther out (normalised by alpha) folds, its
+    corner pixels have no ray. ``inf`` when it grows all the way."""
+    k1, k2, k3 = float(dist[0]), float(dist[1]), float(dist[4]) if len(dist) > 4 else 0.0
+    r = np.linspace(0.0, 20.0, 400001)
+    r2 = r * r
+    rd = r * (1.0 + r2 * (k1 + r2 * (k2 + r2 * k3)))
+    stop = np.flatnonzero(np.diff(rd) <= 0.0)
+    return float(rd[stop[0]]) if len(stop) else math.inf
+
+
 def wrap_angle(a: float) -> float:
     """``a`` (rad) wrapped to [-pi, pi)."""
     return (a + math.pi) % (2.0 * math.pi) - math.pi

@@ -84,6 +84,9 @@ class ControllerSpec(Gains):
     law runs (``controller.law``) with the baseline laws' own gains in sub-tables."""
 
     law: str = _f(PAPER_LAW, f"the control law: {_law_list()}", choices=LAWS)
+    distortion: tuple = _f((0.0, 0.0, 0.0, 0.0, 0.0), "believed lens distortion [k1, k2, p1, p2, "
+                           "k3] (OpenCV's model), beside the believed focal_mm; used where "
+                           "vision.undistort = \"believed\"", length=5, ge=-2.0, le=2.0)
     becerra2008: Becerra2008Spec = field(default_factory=Becerra2008Spec)
     mariottini2007: Mariottini2007Spec = field(default_factory=Mariottini2007Spec)
     pbvs: PbvsSpec = field(default_factory=PbvsSpec)

@@ -9,6 +9,7 @@ from pathlib import Path
 from epivs_mj.config.laws import PAPER_LAW
 from epivs_mj.config.schema import ScenarioError, shown
 from epivs_mj.config.tables import MAX_ROUTE_M, Scenario
+from epivs_mj.geometry import lens_reach
 
 
 def check_runnable(scn: Scenario, where: str = "scenario") -> None:
@@ -34,6 +35,7 @@ def check_runnable(scn: Scenario, where: str = "scenario") -> None:
         raise ScenarioError(f"{where}: camera.principal_px: {list(cam.principal_px)} lies outside the "
                             f"{cam.width}x{cam.height} image (at most half its width and height off "
                             "the centre)")
+    _check_real_camera(scn, where)
     if scn.faults.wheel_friction_scale != 1.0 and scn.plant != "mujoco":
         raise ScenarioError(f"{where}: faults.wheel_friction_scale: wheel slip needs plant = 'mujoco'")
     dt = scn.sim.timestep_s
@@ -79,3 +81,54 @@ def _check_route(scn: Scenario, where: str) -> None:
     if scn.controller.law != PAPER_LAW:
         raise ScenarioError(f"{where}: route: a route runs the paper's law (controller.law = "
                             f"{PAPER_LAW!r}), not {scn.controller.law!r}")
+
+
+#: The keys of a real camera's effects (``world.real_camera``), each off at its default.
+REAL_CAMERA_KEYS = ("camera.distortion", "camera.exposure_s", "camera.readout_s",
+                    "camera.auto_exposure", "camera.full_well_e", "camera.read_noise_e",
+                    "light.scale", "light.dir_deg", "light.drift_per_s", "light.flicker_amp",
+                    "target.light_scale", "target.light_dir_deg")
+
+
+def real_camera_keys(scn: Scenario) -> list[str]:
+    """The real-camera keys of ``scn`` that are not at their off default."""
+    c, li, t = scn.camera, scn.light, scn.target
+    on = {"camera.distortion": any(c.distortion), "camera.exposure_s": c.exposure_s > 0,
+          "camera.readout_s": c.readout_s > 0, "camera.auto_exposure": c.auto_exposure,
+          "camera.full_well_e": c.full_well_e > 0, "camera.read_noise_e": c.read_noise_e > 0,
+          "light.scale": li.scale != 1.0, "light.dir_deg": li.dir_deg != 0.0,
+          "light.drift_per_s": li.drift_per_s != 0.0,
+          "light.flicker_amp": li.flicker_amp > 0 and li.flicker_hz > 0,
+          "target.light_scale": t.light_scale != 1.0, "target.light_dir_deg": t.light_dir_deg != 0.0}
+    return [k for k in REAL_CAMERA_KEYS if on[k]]
+
+
+def _check_real_camera(scn: Scenario, where: str) -> None:
+    """A real camera's effects act on rendered frames, within one frame period, and a lens whose
+    radial map keeps growing out to the frame's corners (it would fold the image otherwise)."""
+    keys = real_camera_keys(scn)
+    if keys and scn.sensing != "rendered":
+        raise ScenarioError(f"{where}: {keys[0]}: a real camera's effects act on rendered frames; "
+                            "they need sensing = 'rendered'")
+    c = scn.camera
+    if c.read_noise_e > 0 and c.full_well_e <= 0:
+        raise ScenarioError(f"{where}: camera.read_noise_e: read noise needs camera.full_well_e "
+                            "(the electrons at 255) > 0")
+    period = 1.0 / c.rate_hz
+    for key in ("exposure_s", "readout_s"):
+        if getattr(c, key) > period + 1e-12:
+            raise ScenarioError(f"{where}: camera.{key}: {getattr(c, key):g} s is longer than a frame "
+                                f"period (1 / camera.rate_hz = {period:g} s)")
+    # the frame's farthest corner from the principal point, normalised by alpha
+    corner = math.hypot((c.width - 1) / 2 + abs(c.principal_px[0]),
+                        (c.height - 1) / 2 + abs(c.principal_px[1])) / c.camera.alpha
+    for key, dist in (("camera.distortion", c.distortion),
+                      ("controller.distortion", scn.controller.distortion)):
+        reach = lens_reach(dist)
+        if any(dist) and reach < corner:
+            raise ScenarioError(
+                f"{where}: {key}: {list(dist)} folds the image: the radius it maps to stops "
+                f"growing at {reach * c.camera.alpha:.0f} px from the principal point, inside the "
+                f"frame (its corners are {corner * c.camera.alpha:.0f} px out; k1 alone must be "
+                f">= {-4.0 / (27.0 * corner ** 2):.3f} for this camera, or a k2 > 0 keeps it "
+                "growing)")

@@ -53,11 +53,55 @@ class CameraSpec:
                         le=1000.0)
     latency_s: float = _f(0.0, "a command acts this long after the image it came from (s)", ge=0.0,
                           le=MAX_LATENCY_S)
+    # A real camera (world.real_camera): every effect is off by default (an ideal pinhole).
+    distortion: tuple = _f((0.0, 0.0, 0.0, 0.0, 0.0), "lens distortion [k1, k2, p1, p2, k3] of "
+                           "the true camera, OpenCV's model and order (rendered frames: a wider "
+                           "pinhole render remapped; a webcam has k1 about -0.25)", length=5,
+                           ge=-2.0, le=2.0)
+    exposure_s: float = _f(0.0, "exposure time (s): the frame integrates the camera's motion over "
+                           "it (motion blur; 0 = an instant)", ge=0.0, le=0.5)
+    readout_s: float = _f(0.0, "rolling-shutter readout time (s): row r is exposed r / height * "
+                          "readout later than row 0 (0 = a global shutter)", ge=0.0, le=0.5)
+    auto_exposure: bool = _f(False, "the camera's gain follows the scene's brightness toward a mean "
+                             "grey of 118 (of 255) with a first-order settling time "
+                             "auto_exposure_s; false: a fixed gain of 1")
+    auto_exposure_s: float = _f(0.5, "settling time (time constant) of the auto exposure (s)",
+                                gt=0.0, le=60.0)
+    full_well_e: float = _f(0.0, "full-well capacity (electrons at 255): shot noise on the pixels, "
+                            "Poisson in the electrons (0 = no pixel noise)", ge=0.0, le=1e7)
+    read_noise_e: float = _f(0.0, "read noise (electrons, Gaussian) on the pixels; needs "
+                             "full_well_e", ge=0.0, le=1e5)
 
     @property
     def camera(self) -> Camera:
         return Camera(self.width, self.height, self.focal_mm, self.pixel_um,
                       (float(self.principal_px[0]), float(self.principal_px[1])))
+
+
+@dataclass(frozen=True)
+class LightSpec:
+    """The scene's light over the run (rendered frames): a fixed change, a drift, a flicker."""
+
+    scale: float = _f(1.0, "intensity of every light of the scene (headlight, sun) as a factor of "
+                      "the model's", gt=0.0, le=10.0)
+    dir_deg: float = _f(0.0, "the directional lights turned about the vertical by this (deg)",
+                        ge=-180.0, le=180.0)
+    drift_per_s: float = _f(0.0, "the intensity drifts by this fraction of it per second over the "
+                            "run (linear, at least 0)", ge=-1.0, le=1.0)
+    flicker_hz: float = _f(0.0, "the intensity flickers at this frequency (Hz; mains lighting: 100)",
+                           ge=0.0, le=1000.0)
+    flicker_amp: float = _f(0.0, "... by this fraction of it (a sine; 0 = no flicker)", ge=0.0,
+                            le=1.0)
+
+
+@dataclass(frozen=True)
+class TargetSpec:
+    """How the target image I3 was taken (rendered sensing): under another light than the run's."""
+
+    light_scale: float = _f(1.0, "intensity of the light I3 is rendered under, as a factor of the "
+                            "run's light.scale", gt=0.0, le=10.0)
+    light_dir_deg: float = _f(0.0, "the directional lights of I3 turned about the vertical by this "
+                              "(deg) from the run's light.dir_deg", ge=-180.0, le=180.0)
 
 
 @dataclass(frozen=True)
@@ -89,6 +133,10 @@ class VisionSpec:
                         "(planar on a [route], magsac otherwise; points sensing: planar on a "
                         "[route], the paper's 8point otherwise)",
                         choices=("auto", "magsac", "ransac", "lmeds", "8point", "planar"))
+    undistort: str = _f("none", "none (the paper's uncalibrated camera: the corners go to F as "
+                        "they are seen) or believed (the corners are undistorted with "
+                        "controller.distortion and the believed focal length, the principal point "
+                        "at the centre)", choices=("none", "believed"))
     ransac_px: float = _f(1.0, "inlier threshold of magsac / ransac (px)", gt=0.0, le=100.0)
     min_corners: int = _f(30, "fewest correspondences a pair may have before it is invalid; the run "
                           "stops when the current image tracks fewer", ge=8, le=100_000)
@@ -250,4 +298,6 @@ class Scenario:
     faults: FaultsSpec = field(default_factory=FaultsSpec)
     goal: GoalSpec = field(default_factory=GoalSpec)
     limits: LimitsSpec = field(default_factory=LimitsSpec)
+    light: LightSpec = field(default_factory=LightSpec)
+    target: TargetSpec = field(default_factory=TargetSpec)
     route: RouteSpec = field(default_factory=RouteSpec)

@@ -86,6 +86,22 @@ def no_parallax_px(scn: Scenario) -> float:
     return auto.no_parallax_px(scn.vision.no_parallax_px, scn.camera.noise_px)
 
 
+def believed_undistortion(scn: Scenario):
+    """For ``vision.undistort = "believed"``: a function that takes centre-relative points (N, 2)
+    seen through the lens ``controller.distortion`` to where the believed pinhole (focal length
+    ``controller.focal_mm`` / ``pixel_um``, the principal point at the centre) puts them; None
+    for ``"none"`` (the points go to F as they are seen)."""
+    if scn.vision.undistort != "believed" or not any(scn.controller.distortion):
+        return None
+    from epivs_mj.world.lens import undistort_points
+
+    a = scn.controller.alpha_e
+    c = ((scn.camera.width - 1) / 2.0, (scn.camera.height - 1) / 2.0)
+    k = np.array([[a, 0.0, c[0]], [0.0, a, c[1]], [0.0, 0.0, 1.0]])
+    dist = np.asarray(scn.controller.distortion, dtype=float)
+    return lambda p: undistort_points(p + c, k, dist) - c
+
+
 class Corners(NamedTuple):
     """One image's identified corners: ids (N,) ascending and their centre-relative positions
     (N, 2) (px, with the camera's noise)."""
@@ -123,6 +139,8 @@ class RenderedSensing:
         self.estimator = estimator_of(scn)
         self.alpha_e = scn.controller.alpha_e  # the belief the planar estimator uses
         self.rng = rng
+        #: ``vision.undistort = "believed"``: centre-relative points through the believed lens.
+        self.undistort = believed_undistortion(scn)
         self.prm = params_of(scn)
         self.tracker = Tracker(self.prm)
         self.min_n = max(8, scn.vision.min_corners)
@@ -160,6 +178,8 @@ class RenderedSensing:
         p = centred(np.asarray(pts, dtype=float).reshape(-1, 2), self.cam.width, self.cam.height)
         if self.noise > 0.0 and len(p):
             p = p + self.noise * self.rng.standard_normal(p.shape)
+        if self.undistort is not None and len(p):
+            p = self.undistort(p)
         order = np.argsort(ids, kind="stable")
         return Corners(np.asarray(ids)[order], p[order])
 
@@ -266,7 +286,8 @@ class RenderedSensing:
         ``TOO_FEW_FEATURES`` when it has fewer than ``min_corners`` identified corners."""
         if self.target_image is None:
             self.plant.reset(TARGET)
-            i3 = detect_identified(self._render(), self.prm)
+            with self.plant.target_light():
+                i3 = detect_identified(self._render(), self.prm)
         else:
             i3 = detect_identified(self.target_image, self.prm)
         self.plant.reset(c1)  # exactly a fresh reset at C1: set_pose resets the whole state

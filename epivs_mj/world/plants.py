@@ -11,6 +11,8 @@ def make_plant(scn: Scenario) -> Plant:
     if scn.plant == "kinematic":
         return KinematicPlant(scn.sim.timestep_s)
     from epivs_mj.world.plant_mujoco import MujocoPlant
+    from epivs_mj.world.real_camera import CameraEffects
 
     return MujocoPlant(scn.camera.camera, timestep=scn.sim.timestep_s,
-                       wheel_friction_scale=scn.faults.wheel_friction_scale, scene=scn.scene)
+                       wheel_friction_scale=scn.faults.wheel_friction_scale, scene=scn.scene,
+                       effects=CameraEffects.of(scn))

@@ -309,7 +309,11 @@ def for_scenario(scn: Scenario, timestep: float) -> RenderWorker | None:
     one if there is one. Started early, it gets ready while the caller imports on."""
     early = _early.pop() if _early else None
     cam = scn.camera
-    if round(cam.latency_s / timestep) < round(1.0 / (cam.rate_hz * timestep)) or not available():
+    from epivs_mj.config.runnable import real_camera_keys
+
+    real = bool(real_camera_keys(scn))  # a real camera's frames are made in-process
+    if (round(cam.latency_s / timestep) < round(1.0 / (cam.rate_hz * timestep)) or real
+            or not available()):
         if early is not None:
             early.close()
         return None

@@ -143,6 +143,40 @@ class Renderer:
                 flags[f] = 0
         return r.render()
 
+    def render_with_depth(self, data: mujoco.MjData, camera: str = "onboard",
+                          size: tuple[int, int] | None = None) -> tuple[np.ndarray, np.ndarray]:
+        """(rgb, depth) of ONE render pass: ``render``'s uint8 RGB (H, W, 3), and the metric depth
+        float32 (H, W) of the same pixels (m along the optical axis, the plane distance of an
+        OpenGL z-buffer; the far clipping plane where nothing was drawn).
+
+        The depth is read back from the framebuffer that ``render`` just drew and is converted the
+        way ``mujoco.Renderer.render`` converts depth renders (reversed Z, ``mjDEPTH_ZEROFAR``),
+        then flipped upside down like the RGB rows, so that depth[i, j] belongs to rgb[i, j].
+        """
+        rgb = self.render(data, camera, size)
+        width, height = size or self.size(camera)
+        r = self._renderer(width, height)
+        if r._gl_context:
+            r._gl_context.make_current()
+        raw = np.empty((height, width), dtype=np.float32)
+        mujoco.mjr_readPixels(None, raw, r._rect, r._mjr_context)
+        extent = self.model.stat.extent
+        znear = np.float32(self.model.vis.map.znear * extent)
+        zfar = np.float32(self.model.vis.map.zfar * extent)
+        d = raw.astype(np.float64)
+        if r.scene.camera[0].orthographic:
+            d = zfar - d * (zfar - znear)
+        else:  # as mujoco.Renderer.render: the reversed-Z perspective mapping, undone
+            c_coef = -(zfar + znear) / (zfar - znear)
+            d_coef = -(np.float32(2) * zfar * znear) / (zfar - znear)
+            c_coef = np.float32(-0.5) * c_coef - np.float32(0.5)
+            d_coef = np.float32(-0.5) * d_coef
+            d = d_coef / (d + c_coef)
+        depth = d.astype(np.float32)
+        if r._gl_context:  # EGL / OSMesa / GLFW images come bottom row first, as the RGB did
+            depth = np.ascontiguousarray(depth[::-1])
+        return rgb, depth
+
     def render_gray(self, data: mujoco.MjData, camera: str = "onboard") -> np.ndarray:
         """uint8 grayscale (H, W) image, ITU-R BT.601 luma of ``render``."""
         return to_gray(self.render(data, camera))
