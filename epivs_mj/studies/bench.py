@@ -136,6 +136,12 @@ def bench(repeats: int = 3, sweep_runs: int = 0) -> dict[str, Any]:
         r = res[key]
         r["bare_frame_ms"] = frame
         r["ratio_to_frame"] = (r["period_ms"] / frame if r.get("available") and frame else None)
+    from epivs_mj.studies.bench_camera import camera_costs
+
+    try:
+        res["camera"] = camera_costs()
+    except Exception as exc:  # noqa: BLE001 - no renderer here: the rest of the figures stand
+        res["camera"] = {"error": f"{type(exc).__name__}: {exc}"}
     if sweep_runs > 0:
         res["sweep"] = sweep_speedup(sweep_runs)
     res["targets"] = {k: {"target": v} for k, v in TARGETS.items()}
@@ -190,6 +196,13 @@ def _text(res: dict[str, Any]) -> str:
             st = ", ".join(f"{k} {v:.2f}" for k, v in ol["stages_ms"].items())
             lines.append(f"  open-loop rendered pipeline per period (ms): {st}; total {ol['period_ms']:.2f}, "
                          f"real-time factor {ol['real_time_factor']:.2f} ({ol['tracked_corners']} corners)")
+    cam = res.get("camera", {})
+    if "extra_ms" in cam:
+        from epivs_mj.studies.bench_camera import text
+
+        lines += text(cam)
+    elif cam:
+        lines.append(f"real camera: not measured ({cam['error']})")
     if "sweep" in res:
         s = res["sweep"]
         lines.append(f"sweep of {s['runs']} points runs on mujoco: 1 worker {s['wall_s_1_workers']:.2f} s, "

@@ -1,11 +1,13 @@
 """Parameter sweeps: ``epivs-mj sweep SWEEP.toml --out DIR [--workers N] [--scheduler ADDRESS]``.
 
-A sweep is a base scenario and what varies (``[grid]``, ``[random]`` starts, ``[[starts]]``,
-``[sets]``, ``repeats``): ``studies.sweep_file`` reads the file (its docstring shows one). The
-runs (``studies.sweep_runs``) go to ``DIR/runs/<run_id>``, one row each in ``DIR/results.csv``, in
-job order (grid combinations, then starts, then repeats); re-running into the same DIR resumes.
-``DIR/plots`` holds the summary plots (``studies.sweep_plots``) and, when the grid varies
-``controller.law``, ``DIR/compare.md`` compares the laws (``studies.compare``).
+A sweep is a base scenario and what varies (``[grid]``, ``[[conditions]]``, ``[random]`` starts,
+``[[starts]]``, ``[sets]``, ``repeats``): ``studies.sweep_file`` reads the file (its docstring
+shows one). The runs (``studies.sweep_runs``) go to ``DIR/runs/<run_id>``, one row each in
+``DIR/results.csv``, in job order (grid combinations, conditions, starts, repeats); re-running
+into the same DIR resumes. ``DIR/plots`` holds the summary plots (``studies.sweep_plots``); when
+the grid varies ``controller.law``, ``DIR/compare.md`` compares the laws (``studies.compare``);
+when the grid or the conditions vary a real camera's key, ``DIR/camera_realism.md`` reports each
+condition (``studies.camera_report``).
 
 Runs go to local worker processes (spawned, one per core by default; a worker imports the package
 once and runs many jobs; one that dies is replaced and its run tried again, up to ``--retries``
@@ -71,7 +73,8 @@ def cmd_sweep(args: argparse.Namespace) -> int:
     workers = args.workers or os.cpu_count() or 1
     out = record.prepare_out(args.out, "runs")
     record.write_atomic(out / "sweep.toml", path.read_text())
-    n_jobs = math.prod(len(v) for v in sw.grid.values()) * len(sw.start_list()) * sw.repeats
+    n_jobs = (math.prod(len(v) for v in sw.grid.values()) * len(sw.condition_list())
+              * len(sw.start_list()) * sw.repeats)
     from tqdm import tqdm
 
     bar = tqdm(total=n_jobs, unit="run", disable=True if args.quiet else None, file=sys.stderr,
@@ -89,9 +92,10 @@ def cmd_sweep(args: argparse.Namespace) -> int:
     finally:
         bar.close()
     plot(sw, rows, out)
-    from epivs_mj.studies import compare
+    from epivs_mj.studies import camera_report, compare
 
     compare.maybe_report(sw.grid, rows, out, sw.name)  # compare.md and plots when the law varies
+    camera_report.maybe_report(sw, rows, out)  # camera_realism.md when a real camera's key varies
     if not args.quiet:
         print(f"{sw.name}: {summary(rows, time.perf_counter() - t0, resumed)} -> {out / 'results.csv'}")
     return 1 if any(r.get("stop_reason") in FAILED for r in rows) else 0
@@ -102,8 +106,8 @@ def add_parser(subparsers: argparse._SubParsersAction) -> argparse.ArgumentParse
     p = subparsers.add_parser("sweep", help="run a parameter sweep (grid, random starts, repeats)",
                               description="Run every combination of a sweep file; results.csv, "
                               "runs/<run_id>/ and plots/ in --out. Re-running resumes.")
-    p.add_argument("sweep", help="sweep TOML file (base, [grid], [random], [[starts]], [sets], "
-                   "repeats), or a shipped sweep's name (studies/noise)")
+    p.add_argument("sweep", help="sweep TOML file (base, [grid], [random], [[starts]], "
+                   "[[conditions]], [sets], repeats), or a shipped sweep's name (studies/noise)")
     p.add_argument("--out", required=True, help="sweep folder")
     p.add_argument("--workers", type=int, default=None,
                    help="worker processes (default: one per core)")
