@@ -192,3 +192,23 @@ def test_camera_report_states_the_claim_by_its_rule(tmp_path):
     assert "**not met**: 1 of 2 such runs" in md
     rows[2].update(goal_reached=True)
     assert "**met**: 2 of 2" in camera_report.markdown(sw, rows, tmp_path)
+
+
+@pytest.mark.parametrize("k1", [-0.25, 0.2])
+def test_every_lens_warps_the_frame(k1):
+    """Barrel and pincushion lenses both move the image off its centre (a pincushion lens's
+    render is the frame's own size: the warp must still happen)."""
+    from epivs_mj.geometry import Camera
+    from epivs_mj.world.real_camera import CameraEffects, RealCamera
+
+    cam = Camera(640, 480, 6.0, 10.0)
+    real = RealCamera(cam, CameraEffects(distortion=(k1, 0.0, 0.0, 0.0, 0.0)))
+    w = real.render_camera
+    u = np.arange(w.width, dtype=np.float32)
+    ramp = np.repeat(np.tile(u * 255.0 / w.width, (w.height, 1))[..., None], 3, axis=2)
+    out = real.frame(ramp.astype(np.uint8), None, 0.0, 0.0, 0.0).astype(float)
+    assert out.shape == (480, 640, 3)
+    corner = out[5, 5, 0]
+    ideal = 5 + (w.width - 640) / 2
+    # barrel: the corner pixel looks farther out (toward 0); pincushion: farther in
+    assert (corner < ideal * 255 / w.width - 2) if k1 < 0 else (corner > ideal * 255 / w.width + 2)

@@ -112,7 +112,7 @@ class RealCamera:
             raise ScenarioError(str(exc)) from None
         margin = camera.alpha * MAX_TURN_RAD_S * (effects.exposure_s + effects.readout_s) / 2.0
         self.render_camera = lens.render_camera(camera, dist, margin * 1.5)
-        warp = self.render_camera != camera or effects.moves
+        warp = effects.has_lens or effects.moves  # (a pincushion lens renders the frame's size)
         self._maps = lens.frame_map(camera, dist, self.render_camera) if warp else None
         self.needs_depth = effects.moves
         self._ae = AutoExposure(effects.auto_exposure_s) if effects.auto_exposure else None
