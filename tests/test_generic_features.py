@@ -1,0 +1,191 @@
+"""Generic image features (``vision.keypoints``) and their tracker (``vision.generic``) on renders of
+the lab scene: the detectors see the boards' texture only, never the codes.
+
+Figures measured when the defaults were chosen (640x480, one OpenCV thread): I1-I3 epipole errors
+over the starts below, median / max px: SIFT 0.21 / 0.74, AKAZE 0.55 / 1.10 (OpenCV with AKAZE:
+4.x, or 5.x contrib); ORB fails (9 to 385 px: it matches the far board only, one plane). Along the
+turning drive, I2-I3: SIFT 0.28 / 0.56, AKAZE 0.30 / 0.82.
+"""
+
+from __future__ import annotations
+
+import math
+
+import numpy as np
+import pytest
+
+from epivs_mj.geometry import TARGET, Camera, Pose, epipole, fundamental_from_poses
+from epivs_mj.vision.detection import centred, gray
+from epivs_mj.vision.fundamental import pair_epipoles, sampson_errors
+from epivs_mj.vision.generic import FRESH, GenericTracker
+from epivs_mj.vision.keypoints import (
+    KINDS,
+    FeatureParams,
+    available,
+    defaults,
+    detect,
+    detect_orb,
+    detect_sift,
+    match,
+)
+
+CAM = Camera(640, 480, 6.0, 10.0)
+#: Starts 1.2-3.2 m from the target (each sees the far board and the two near ones of I3).
+STARTS = [Pose(-1.0, -3.0, 0.0), Pose(1.0, -2.5, -0.2), Pose(0.3, -1.2, 0.1), Pose(-0.5, -2.0, 0.15)]
+#: A turning drive: 0.22 m forward and 0.25 rad, 19 px of image motion a frame.
+DRIVE = [Pose(-0.5 + 0.1 * t, -2.0 + 0.2 * t, 0.15 - 0.25 * t) for t in np.linspace(0.0, 1.0, 10)]
+ORB_FAILS = pytest.mark.xfail(reason="ORB matches I3's far board only (one plane): I1-I3 epipoles "
+                              "tens to hundreds of px off on the lab scene", strict=False)
+
+
+def _kinds(orb_mark=None):
+    out = []
+    for k in KINDS:
+        marks = [] if available(k) else [pytest.mark.skip(reason=f"no {k} in this OpenCV build")]
+        if k == "orb":
+            if orb_mark is None:
+                continue
+            marks.append(orb_mark)
+        out.append(pytest.param(k, marks=marks))
+    return out
+
+
+@pytest.fixture(scope="module")
+def renders():
+    """{"target": I3, "starts": [I1...], "drive": [frames...]} of the lab scene."""
+    from epivs_mj.world.plant_mujoco import MujocoPlant
+
+    plant = MujocoPlant(CAM)
+
+    def at(p: Pose) -> np.ndarray:
+        plant.reset(p)
+        return plant.render("onboard")
+
+    try:
+        yield {"target": at(TARGET), "starts": [at(p) for p in STARTS], "drive": [at(p) for p in DRIVE]}
+    finally:
+        plant.close()
+
+
+def _held(tr: GenericTracker) -> tuple[np.ndarray, np.ndarray]:
+    """Centre-relative positions of the tracks that hold I3 ids, and of their I3 features."""
+    held = tr.ids < FRESH
+    p = centred(tr.pts[held], CAM.width, CAM.height)
+    q = centred(tr.target_pts[tr.ids[held]], CAM.width, CAM.height)
+    return p, q
+
+
+def _errors(p: np.ndarray, q: np.ndarray, a: Pose, b: Pose) -> tuple[float, float]:
+    est = pair_epipoles(p, q, "magsac", 1.0, 0.5)
+    return abs(est.e_ab - epipole(a, b, CAM.alpha)), abs(est.e_ba - epipole(b, a, CAM.alpha))
+
+
+@pytest.mark.parametrize("kind", _kinds(ORB_FAILS))
+def test_initial_epipoles_from_identities(renders, kind):
+    """I1-I3 epipoles from the pairs by identity, within 1.5 px median of eqs. (3)-(5)."""
+    tr = GenericTracker(kind)
+    assert tr.take_target(renders["target"]) > 300
+    errs = []
+    for pose, img in zip(STARTS, renders["starts"], strict=True):
+        tr.start(img)
+        p, q = _held(tr)
+        assert len(p) >= 30 and tr.n_matched_target == len(p)
+        assert len(np.unique(tr.ids)) == len(tr)  # an I3 id is held once at most
+        errs += _errors(p, q, pose, TARGET)
+    assert np.median(errs) <= 1.5, errs
+    assert max(errs) <= 3.0, errs
+
+
+@pytest.mark.parametrize("kind", _kinds())
+def test_drive_keeps_identities(renders, kind):
+    """Along a turning drive the I3 holders stay on their I3 features (the analytic F's residual)
+    and the I2-I3 epipoles stay within a few px of eqs. (3)-(5)."""
+    frames = renders["drive"]
+    tr = GenericTracker(kind)
+    tr.take_target(renders["target"])
+    tr.start(frames[0])
+    first = set(tr.ids.tolist())
+    errs = []
+    for pose, img in zip(DRIVE[1:], frames[1:], strict=True):
+        tr.update(img)
+        p, q = _held(tr)
+        assert len(p) >= 30
+        assert len(np.unique(tr.ids)) == len(tr)
+        res = np.abs(sampson_errors(fundamental_from_poses(pose, TARGET, CAM), p, q))
+        assert np.mean(res < 2.0) >= 0.95, np.percentile(res, [50, 95])
+        errs += _errors(p, q, pose, TARGET)
+        assert 0.5 <= tr.inlier_ratio <= 1.0
+    assert np.median(errs) <= 1.5 and max(errs) <= 3.0, errs
+    assert len(first & set(tr.ids.tolist())) >= 30  # I1-I2 pairs by id remain
+
+
+def test_deterministic(renders):
+    """Two runs on the same images give the same ids and positions."""
+    def run() -> tuple[np.ndarray, np.ndarray]:
+        tr = GenericTracker("sift")
+        tr.take_target(renders["target"])
+        tr.start(renders["drive"][0])
+        for img in renders["drive"][1:5]:
+            tr.update(img)
+        return tr.ids.copy(), tr.pts.copy()
+
+    (ia, pa), (ib, pb) = run(), run()
+    assert np.array_equal(ia, ib) and np.array_equal(pa, pb)
+
+
+def test_blank_image_has_no_features(renders):
+    """A flat image: no features and no exception, whatever the step."""
+    blank = np.full((CAM.height, CAM.width, 3), 128, np.uint8)
+    for kind in KINDS:
+        if available(kind):
+            assert len(detect(gray(blank), defaults(kind))) == 0
+    tr = GenericTracker("sift")
+    assert tr.take_target(blank) == 0
+    tr.start(renders["starts"][0])  # nothing to match: every feature has a fresh id
+    assert len(tr) > 0 and tr.n_matched_target == 0 and (tr.ids >= FRESH).all()
+    tr.update(blank)  # every track lost
+    assert len(tr) == 0
+    tr.update(blank)
+    tr2 = GenericTracker("orb")
+    tr2.take_target(renders["target"])
+    tr2.start(blank)
+    tr2.update(blank)
+    assert len(tr2) == 0 and tr2.retarget(blank) == 0
+
+
+def test_retarget_to_the_current_image(renders):
+    """Retargeting to the current frame gives the tracks the new I3 ids at their own positions."""
+    frames = renders["drive"]
+    tr = GenericTracker("sift")
+    tr.take_target(renders["target"])
+    tr.start(frames[0])
+    tr.update(frames[1])
+    m = tr.retarget(frames[1])
+    assert m > 300
+    p, q = _held(tr)
+    assert tr.n_matched_target >= 0.5 * len(tr)
+    assert np.median(np.linalg.norm(p - q, axis=1)) < 0.5
+
+
+def test_match_ratio_and_cross_check():
+    """The ratio test drops ambiguous matches; each feature is matched once at most."""
+    rng = np.random.default_rng(0)
+    db = rng.standard_normal((50, 128)).astype(np.float32)
+    da = np.vstack((db[:20] + 0.01, db[:5] + 0.02)).astype(np.float32)  # 5 contested
+    prm = defaults("sift")
+    ia, ib, d = match(da, db, prm)
+    assert len(np.unique(ib)) == len(ib) == 20 and np.all(np.diff(d) >= 0)
+    ia, ib, _ = match(da, db, FeatureParams(kind="sift", cross_check=True))
+    assert sorted(ib.tolist()) == list(range(20))
+    amb = np.vstack((db[:1], db[:1] + 2e-3)).astype(np.float32)  # two equally near candidates
+    assert len(match(db[:1] + 1e-3, amb, prm)[0]) == 0
+
+
+def test_detectors_on_texture(renders):
+    """The detectors find texture features with descriptors of their kind."""
+    g = gray(renders["target"])
+    s = detect_sift(g, defaults("sift"))
+    o = detect_orb(g, defaults("orb"))
+    assert len(s) > 300 and s.desc.shape == (len(s), 128) and s.desc.dtype == np.float32
+    assert len(o) > 300 and o.desc.shape == (len(o), 32) and o.desc.dtype == np.uint8
+    assert math.isfinite(float(s.pts.sum()))
