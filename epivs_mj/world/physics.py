@@ -28,7 +28,7 @@ from epivs_mj.geometry import Camera, Pose  # noqa: E402
 from epivs_mj.world.boards import CAMERA_HEIGHT  # noqa: E402
 from epivs_mj.world.plant import AXLE_TRACK, WHEEL_RADIUS  # noqa: E402
 
-__all__ = ["CAMERA_HEIGHT", "World", "models_dir", "scene_path", "paper_to_mujoco",
+__all__ = ["CAMERA_HEIGHT", "World", "is_room_file", "models_dir", "scene_path", "paper_to_mujoco",
            "mujoco_to_paper"]
 
 ONBOARD = "onboard"
@@ -43,17 +43,28 @@ def models_dir() -> Path:
     return shipped.models_dir()
 
 
-#: The scene file of each world a scenario's ``scene`` names (``patterns.layout`` gives its boards).
-SCENE_FILES = {"lab": "scene.xml", "route": "scene_route.xml"}
+#: The scene file of each world a scenario's ``scene`` names (``patterns.layout`` gives its boards;
+#: the gallery has none: natural textures only).
+SCENE_FILES = {"lab": "scene.xml", "route": "scene_route.xml", "gallery": "scene_gallery.xml"}
+
+
+def is_room_file(scene: str | Path) -> bool:
+    """Whether ``scene`` names a user's own room (an MJCF file without the robot): any path
+    ending in ".xml" (``room.robot_in_room`` attaches the robot to it)."""
+    return str(scene).endswith(".xml")
 
 
 def scene_path(scene: str = "lab") -> Path:
-    """Path of the world ``scene`` names: ``models/p3dx/scene.xml`` (the lab) or
-    ``models/p3dx/scene_route.xml`` (the route room)."""
+    """Path of the world ``scene`` names: ``models/p3dx/scene.xml`` (the lab),
+    ``models/p3dx/scene_route.xml`` (the route room), ``models/p3dx/scene_gallery.xml`` (the
+    gallery), or, for a path ending in ".xml", that file (a user's room, ``is_room_file``)."""
+    if is_room_file(scene):
+        return Path(scene).expanduser()
     try:
         return models_dir() / "p3dx" / SCENE_FILES[scene]
     except KeyError:
-        raise ValueError(f"unknown scene {scene!r} (one of {', '.join(SCENE_FILES)})") from None
+        raise ValueError(f"unknown scene {scene!r} (one of {', '.join(SCENE_FILES)}, or a room "
+                         "file ending in .xml)") from None
 
 
 def paper_to_mujoco(points: np.ndarray) -> np.ndarray:
@@ -70,13 +81,19 @@ def mujoco_to_paper(points: np.ndarray) -> np.ndarray:
 
 class World:
     """MuJoCo model + data of a scene (``scene_path(scene)``, or the file ``path``) with named
-    accessors for the robot and its camera."""
+    accessors for the robot and its camera. A ``scene`` ending in ".xml" is a user's room without
+    the robot: ``room.robot_in_room`` attaches it (``room.RoomError`` when it cannot)."""
 
     def __init__(self, camera: Camera | None = None, *, path: str | Path | None = None,
                  timestep: float | None = None, wheel_friction_scale: float = 1.0,
                  scene: str = "lab"):
         self.scene = scene
-        self.model = mujoco.MjModel.from_xml_path(str(path or scene_path(scene)))
+        if path is None and is_room_file(scene):
+            from epivs_mj.world.room import robot_in_room  # a user's room: the robot attached
+
+            self.model = robot_in_room(scene)
+        else:
+            self.model = mujoco.MjModel.from_xml_path(str(path or scene_path(scene)))
         if timestep is not None:
             self.model.opt.timestep = timestep
         self.data = mujoco.MjData(self.model)
