@@ -21,8 +21,9 @@ from typing import Any
 import tomli_w
 
 from epivs_mj.config import shipped
-from epivs_mj.config.scenario import Scenario, ScenarioError, check_runnable
+from epivs_mj.config.scenario import Scenario, ScenarioError, check_runnable, features_of
 from epivs_mj.config.scenario import load as _load_file
+from epivs_mj.config.tables import is_room_file
 from epivs_mj.outputs import record
 
 __all__ = ["Scenario", "ScenarioError", "load", "run", "sweep"]
@@ -46,7 +47,40 @@ def load(scenario: str | Path, overrides: Overrides = ()) -> Scenario:
     path = shipped.resolve(scenario)
     scn = _load_file(path, _override_items(overrides))
     check_runnable(scn, path.name)
+    if is_room_file(scn.scene):
+        check_room(scn, path.name)
+    check_features(scn, path.name)
     return scn
+
+
+def check_features(scn: Scenario, where: str) -> None:
+    """A generic detector (``vision.features``) that this OpenCV build has; one-line error."""
+    feats = features_of(scn)
+    if scn.sensing != "rendered" or feats == "coded":
+        return
+    from epivs_mj.vision.keypoints import available
+
+    if not available(feats):
+        import cv2
+
+        raise ScenarioError(f"{where}: vision.features: {feats!r} is not in this OpenCV "
+                            f"({cv2.__version__}; OpenCV 5 moved AKAZE to "
+                            "opencv-contrib-python-headless): use sift or orb, or install that")
+
+
+def check_room(scn: Scenario, where: str) -> None:
+    """A user's room (``scene = "room.xml"``) takes the robot, and its start is outside every
+    geom with texture in view at the start and the target (``world.room``); one-line
+    ``ScenarioError`` naming what is missing."""
+    from epivs_mj.world.physics import World
+    from epivs_mj.world.room import RoomError, check_start
+
+    try:
+        world = World(scn.camera.camera, scene=scn.scene)
+        if not scn.route.active:
+            check_start(world, scn.start.pose)
+    except RoomError as exc:
+        raise ScenarioError(f"{where}: scene: {exc}") from None
 
 
 def run(scenario: Scenario | str | Path, out: str | Path, overrides: Overrides = (), *,

@@ -55,13 +55,22 @@ def points_estimator(name: str, route_active: bool) -> str:
     return estimator(name, "points", route_active) if name in (AUTO, "planar") else "8point"
 
 
-def point_cloud(name: str, plant: str, route_active: bool) -> str:
+def point_cloud(name: str, plant: str, route_active: bool, coded: bool = True) -> str:
     """``points.cloud``: the name, or for "auto" the MuJoCo scene's pattern corners (patterns) on
-    the mujoco plant or a [route] (the points that world holds), the paper's cloud of two large
-    planes otherwise."""
+    the mujoco plant or a [route] (the points that world holds) when its boards are coded
+    (``coded``), the paper's cloud of two large planes otherwise."""
     if name != AUTO:
         return name
-    return "patterns" if plant == "mujoco" or route_active else "paper"
+    return "patterns" if (plant == "mujoco" or route_active) and coded else "paper"
+
+
+def features(name: str, coded: bool) -> str:
+    """``vision.features``: the name, or for "auto" coded where the scene has coded boards
+    (``coded``), sift otherwise (of the generic detectors the one whose epipoles measured best:
+    docs/results/features.md)."""
+    if name != AUTO:
+        return name
+    return "coded" if coded else "sift"
 
 
 def no_parallax_px(value: float | str, noise_px: float) -> float:

@@ -130,7 +130,8 @@ class Gains:
     stop_image_px: float = setting(0.0, "arrival check: when the law's stop condition holds but the "
                                    "current image's points lie more than this RMS from the same points "
                                    "in the target image (px; exact sensing: the scene's points through "
-                                   "the true camera), the run ends stopped_short instead of converged "
+                                   "the true camera; generic features: their median distance), the "
+                                   "run ends stopped_short instead of converged "
                                    "(0 = off, the paper)", ge=0.0)
     step2_entry: str = setting("parallax", "when step 2 starts: time (at T_s, the paper) or parallax "
                                "(at T_s, or earlier once the I2-I3 pair has had no parallax for "

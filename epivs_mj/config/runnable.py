@@ -6,9 +6,10 @@ from __future__ import annotations
 import math
 from pathlib import Path
 
+from epivs_mj.config import auto
 from epivs_mj.config.laws import PAPER_LAW
 from epivs_mj.config.schema import ScenarioError, shown
-from epivs_mj.config.tables import MAX_ROUTE_M, Scenario
+from epivs_mj.config.tables import CODED_SCENES, MAX_ROUTE_M, Scenario, is_room_file
 from epivs_mj.geometry import lens_reach
 
 
@@ -36,6 +37,7 @@ def check_runnable(scn: Scenario, where: str = "scenario") -> None:
                             f"{cam.width}x{cam.height} image (at most half its width and height off "
                             "the centre)")
     _check_real_camera(scn, where)
+    _check_scene(scn, where)
     if scn.faults.wheel_friction_scale != 1.0 and scn.plant != "mujoco":
         raise ScenarioError(f"{where}: faults.wheel_friction_scale: wheel slip needs plant = 'mujoco'")
     dt = scn.sim.timestep_s
@@ -132,3 +134,25 @@ def _check_real_camera(scn: Scenario, where: str) -> None:
                 f"frame (its corners are {corner * c.camera.alpha:.0f} px out; k1 alone must be "
                 f">= {-4.0 / (27.0 * corner ** 2):.3f} for this camera, or a k2 > 0 keeps it "
                 "growing)")
+
+
+def _check_scene(scn: Scenario, where: str) -> None:
+    """A user's room exists and is driven by the MuJoCo plant; the codes are matched where the
+    scene has them; PnP (pbvs) and the patterns' point cloud need coded boards."""
+    coded = scn.scene in CODED_SCENES
+    if is_room_file(scn.scene):
+        if not Path(scn.scene).is_file():
+            raise ScenarioError(f"{where}: scene: {shown(scn.scene)}: no such MJCF room file")
+        if scn.plant != "mujoco":
+            raise ScenarioError(f"{where}: scene: a user's room needs plant = 'mujoco'")
+    feats = auto.features(scn.vision.features, coded)
+    if feats == "coded" and not coded and scn.sensing == "rendered":
+        raise ScenarioError(f"{where}: vision.features: 'coded' needs a scene with coded boards "
+                            f"(lab or route), not {shown(repr(scn.scene))}; use orb, akaze, sift or "
+                            "auto")
+    if feats != "coded" and scn.sensing == "rendered" and scn.controller.law == "pbvs":
+        raise ScenarioError(f"{where}: controller.law: pbvs measures its pose by PnP on the coded "
+                            f"corners; vision.features = {feats!r} has no 3D points")
+    if scn.points.cloud == "patterns" and not coded:
+        raise ScenarioError(f"{where}: points.cloud: 'patterns' are the corners of coded boards; "
+                            f"{shown(repr(scn.scene))} has none (use paper or auto)")

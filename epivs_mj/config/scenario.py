@@ -46,6 +46,7 @@ from epivs_mj.config.schema import (
     shown,
 )
 from epivs_mj.config.tables import (
+    CODED_SCENES,
     MAX_ROUTE_M,
     SCENES,
     CameraSpec,
@@ -58,6 +59,7 @@ from epivs_mj.config.tables import (
     SimSpec,
     StartSpec,
     VisionSpec,
+    is_room_file,
 )
 from epivs_mj.config.validate import REPLACED, build
 
@@ -66,7 +68,8 @@ __all__ = [
     "MAX_START_M", "PAPER_LAW", "REPLACED", "SCENES", "Becerra2008Spec", "CameraSpec",
     "ControllerSpec", "FaultsSpec", "GoalSpec", "LimitsSpec", "Mariottini2007Spec", "PbvsSpec",
     "PointsSpec", "RouteSpec", "Scenario", "ScenarioError", "SimSpec", "StartSpec", "VisionSpec",
-    "apply_override", "bounds_text", "check_runnable", "dumps", "estimator_of", "from_dict",
+    "apply_override", "bounds_text", "check_runnable", "dumps", "estimator_of", "features_of",
+    "from_dict",
     "gains_of", "keys_markdown", "load", "schema_rows", "to_dict",
 ]
 
@@ -105,7 +108,7 @@ def load(path: str | Path, overrides: list[str] | None = None) -> Scenario:
         raise ScenarioError(f"{where}: TOML syntax error: {exc}") from None
     for item in overrides or []:
         apply_override(data, item, where)
-    return from_dict(data, where)
+    return from_dict(data, where, path.parent)
 
 
 def apply_override(data: dict, item: str, where: str = "--set") -> None:
@@ -127,13 +130,28 @@ def apply_override(data: dict, item: str, where: str = "--set") -> None:
     node[parts[-1]] = value
 
 
-def from_dict(data: dict, where: str = "scenario") -> Scenario:
-    """Validate a parsed TOML tree into a ``Scenario``."""
+def from_dict(data: dict, where: str = "scenario", base_dir: str | Path | None = None) -> Scenario:
+    """Validate a parsed TOML tree into a ``Scenario``; a relative path of a user's room
+    (``scene``) is taken relative to ``base_dir`` (the scenario file's folder) when it is there."""
     if isinstance(data, dict) and "start" in data and isinstance(data.get("route"), dict) and (
             data["route"].get("waypoints") or data["route"].get("keys_dir")):
         raise ScenarioError(f"{where}: start: a route run starts at the route's start; move it with "
                             "route.start_offset_m and route.start_offset_deg")
-    return build(Scenario, data, where, "")
+    scn = build(Scenario, data, where, "")
+    if scn.scene not in SCENES and not is_room_file(scn.scene):
+        raise ScenarioError(f"{where}: scene: must be one of {', '.join(map(repr, SCENES))} or the "
+                            f"path of an MJCF room (.xml), got {shown(repr(scn.scene))}")
+    if is_room_file(scn.scene) and base_dir is not None and not Path(scn.scene).is_absolute():
+        near = Path(base_dir) / scn.scene
+        if near.is_file():
+            scn = dataclasses.replace(scn, scene=str(near.resolve()))
+    return scn
+
+
+def features_of(scn: Scenario) -> str:
+    """What the rendered images are matched by: ``vision.features``, "auto" resolved
+    (``auto.features``)."""
+    return auto.features(scn.vision.features, scn.scene in CODED_SCENES)
 
 
 # --- writing ------------------------------------------------------------------------------------

@@ -18,8 +18,18 @@ from epivs_mj.geometry import Camera, Pose
 #: Longest taught path (m): a teach drives it, so its time stays bounded.
 MAX_ROUTE_M = 500.0
 
-#: The worlds ``scene`` picks from (``world.physics.scene_path``).
-SCENES = ("lab", "route")
+#: The worlds ``scene`` names (``world.physics.scene_path``); a path to an MJCF room (.xml) is a
+#: user's own (``world.room``).
+SCENES = ("lab", "route", "gallery")
+#: The worlds whose boards carry the project's colour codes (``world.layouts``).
+CODED_SCENES = ("lab", "route")
+#: The generic detectors of ``vision.features`` (``vision.keypoints``).
+GENERIC_FEATURES = ("orb", "akaze", "sift")
+
+
+def is_room_file(scene: str) -> bool:
+    """Whether ``scene`` names a user's MJCF room rather than a shipped world."""
+    return scene.lower().endswith(".xml")
 
 
 @dataclass(frozen=True)
@@ -125,6 +135,13 @@ class PointsSpec:
 class VisionSpec:
     """The image pipeline of ``sensing = "rendered"`` (corners, Lucas-Kanade, F, epipoles)."""
 
+    features: str = _f("auto", "what the images are matched by: coded (the corners of the "
+                       "project's colour-coded squares, identified by their code), orb, akaze or "
+                       "sift (OpenCV's generic detectors, which ignore the codes: described on I1 "
+                       "and I3, matched by descriptor, tracked by Lucas-Kanade; "
+                       "epivs_mj.vision.generic) or auto (coded where the scene has coded boards, "
+                       "lab and route; sift otherwise, the one that measured best)",
+                       choices=("auto", "coded", *GENERIC_FEATURES))
     estimator: str = _f("auto", "epipole estimator: magsac (MAGSAC++), ransac or lmeds (robust, "
                         "the inliers refitted by the 8-point algorithm and refined to the least "
                         "Sampson error), 8point (the paper's plain algorithm on every "
@@ -286,9 +303,11 @@ class Scenario:
                       choices=("exact", "points", "rendered"))
     plant: str = _f("kinematic", "kinematic (unicycle, eq. 2) or mujoco",
                     choices=("kinematic", "mujoco"))
-    scene: str = _f("lab", "the MuJoCo world: lab (models/p3dx/scene.xml, the target at the origin) "
-                    "or route (models/p3dx/scene_route.xml, a room for taught routes)",
-                    choices=SCENES)
+    scene: str = _f("lab", "the MuJoCo world: lab (models/p3dx/scene.xml, the target at the origin), "
+                    "route (models/p3dx/scene_route.xml, a room for taught routes), gallery "
+                    "(models/p3dx/scene_gallery.xml, textured walls and boards without codes) or "
+                    "the path of a user's MJCF room without a robot (.xml, relative to the "
+                    "scenario file; the robot is attached at the origin, docs/scenarios.md)")
     start: StartSpec = field(default_factory=StartSpec)
     camera: CameraSpec = field(default_factory=CameraSpec)
     controller: ControllerSpec = field(default_factory=ControllerSpec)

@@ -31,6 +31,7 @@ class Stats:
         self.path = self.reverse = 0.0
         self._last_pose: Pose | None = None
         self.min_matches: int | None = None
+        self.inlier_ratios: list[float] = []  # I2-I3 inliers / correspondences, each period
         self.course: Course | None = None
         self.target_index = 0  # the course's current target
         self.reached_at: list[tuple[int, float]] = []  # (target, t) as each target is reached
@@ -62,6 +63,8 @@ class Stats:
             return
         n = int(reading.n23)
         self.min_matches = n if self.min_matches is None else min(self.min_matches, n)
+        if n > 0 and math.isfinite(reading.inliers23):
+            self.inlier_ratios.append(float(reading.inliers23) / n)
 
     def commanded(self, t: float, cmd: Command) -> None:
         """The law's command of the period at ``t``: when step 2 began (I2ar stored, eq. 22) and
@@ -126,6 +129,8 @@ class Stats:
             "reverse_m": self.reverse,
             # exact sensing matches no points: no count to report
             "min_target_matches": None if scn.sensing == "exact" else self.min_matches,
+            "inlier_ratio23": (float(np.median(self.inlier_ratios))
+                               if scn.sensing != "exact" and self.inlier_ratios else None),
             "seed": scn.seed,
             "sensing": scn.sensing,
             "plant": scn.plant,

@@ -9,6 +9,7 @@ import numpy as np
 
 from epivs_mj.config import auto
 from epivs_mj.config.scenario import Scenario
+from epivs_mj.config.tables import CODED_SCENES
 from epivs_mj.geometry import Camera
 from epivs_mj.sensing.exact import ExactSensing
 from epivs_mj.sensing.points import PointsSensing, paper_points
@@ -22,7 +23,8 @@ if TYPE_CHECKING:
 
 def point_cloud(scn: Scenario) -> np.ndarray:
     """The 3D points of ``sensing = "points"``: the paper's cloud or the MuJoCo scene's corners."""
-    if auto.point_cloud(scn.points.cloud, scn.plant, scn.route.active) == "paper":
+    coded = scn.scene in CODED_SCENES
+    if auto.point_cloud(scn.points.cloud, scn.plant, scn.route.active, coded) == "paper":
         return paper_points()
     from epivs_mj.world.corners import pattern_corners
     from epivs_mj.world.layouts import layout

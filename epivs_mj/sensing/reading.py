@@ -52,6 +52,12 @@ def rms_distance(pa: np.ndarray, pb: np.ndarray) -> float:
     return float(np.sqrt(np.mean(np.sum((np.asarray(pa) - np.asarray(pb)) ** 2, axis=1))))
 
 
+def median_distance(pa: np.ndarray, pb: np.ndarray) -> float:
+    """Median of the distances between corresponding image points (N, 2) (px): the match of
+    generic features, a few of whose identities may be wrong at any time (an RMS is theirs)."""
+    return float(np.median(np.hypot(*(np.asarray(pa) - np.asarray(pb)).T)))
+
+
 class Reading(NamedTuple):
     """What one control period measured (pixels; NaN where not measured) and what it cost (ms)."""
 

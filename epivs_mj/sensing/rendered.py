@@ -41,13 +41,14 @@ import cv2
 import numpy as np
 
 from epivs_mj.config import auto
-from epivs_mj.config.scenario import Scenario, estimator_of
+from epivs_mj.config.scenario import Scenario, ScenarioError, estimator_of, features_of
 from epivs_mj.geometry import TARGET, Pose
 from epivs_mj.sensing.reading import (
     Failure,
     Reading,
     SensingFailure,
     TargetView,
+    median_distance,
     problem_of,
     rms_distance,
     zoom_fields,
@@ -142,7 +143,11 @@ class RenderedSensing:
         #: ``vision.undistort = "believed"``: centre-relative points through the believed lens.
         self.undistort = believed_undistortion(scn)
         self.prm = params_of(scn)
-        self.tracker = Tracker(self.prm)
+        #: What the images are matched by (``vision.features``): "coded" or a generic detector.
+        self.features = features_of(scn)
+        self.generic = self.features != "coded"
+        self._what = f"{self.features} features matched" if self.generic else "identified corners"
+        self.tracker = self._new_tracker()
         self.min_n = max(8, scn.vision.min_corners)
         self.planar_px = no_parallax_px(scn)
         self._i1 = self._i3 = self._i2 = Corners.empty()
@@ -171,6 +176,26 @@ class RenderedSensing:
         self.worker_restarts = 0
 
     # -- helpers -----------------------------------------------------------------------------
+
+    def _new_tracker(self):
+        """A ``Tracker`` of the coded corners, or the ``GenericTracker`` of ``features``."""
+        if not self.generic:
+            return Tracker(self.prm)
+        from epivs_mj.vision.generic import GenericTracker
+        from epivs_mj.vision.keypoints import FeatureUnavailable
+
+        try:
+            return GenericTracker(self.features, self.prm)
+        except FeatureUnavailable as exc:
+            raise ScenarioError(f"vision.features: {exc}") from None
+
+    def _target(self, img: np.ndarray) -> Corners:
+        """The target image's corners (identified) or features (described, ids 0..M-1)."""
+        if self.generic:
+            self.tracker.take_target(img)
+            return self._measured(self.tracker.target_ids, self.tracker.target_pts)
+        i3 = detect_identified(img, self.prm)
+        return self._measured(np.fromiter(i3, int, len(i3)), np.array(list(i3.values())))
 
     def _measured(self, ids: np.ndarray, pts: np.ndarray) -> Corners:
         """Centre-relative corner positions with the camera's Gaussian noise (drawn in the given
@@ -287,15 +312,16 @@ class RenderedSensing:
         if self.target_image is None:
             self.plant.reset(TARGET)
             with self.plant.target_light():
-                i3 = detect_identified(self._render(), self.prm)
+                i3 = self._target(self._render())
         else:
-            i3 = detect_identified(self.target_image, self.prm)
+            i3 = self._target(self.target_image)
         self.plant.reset(c1)  # exactly a fresh reset at C1: set_pose resets the whole state
-        if len(i3) < self.min_n:
+        if len(i3.ids) < self.min_n:
+            what = f"{self.features} features" if self.generic else "identified corners"
             raise SensingFailure(
-                Failure.TOO_FEW_FEATURES, f"the target image I3 has {len(i3)} identified corners, "
+                Failure.TOO_FEW_FEATURES, f"the target image I3 has {len(i3.ids)} {what}, "
                 f"fewer than vision.min_corners = {self.min_n}: the patterns are not in view")
-        self._i3 = self._measured(np.fromiter(i3, int, len(i3)), np.array(list(i3.values())))
+        self._i3 = i3
         self._taken = True
 
     def start(self, c1: Pose) -> tuple[float, float]:
@@ -312,7 +338,11 @@ class RenderedSensing:
         del c2
         img = self._frame()
         self.last_image = img
-        ids = detect_identified(img, self.prm)
+        if self.generic:  # the features of the view that match I3's
+            self.tracker.start(img)
+            ids = {int(i): p for i, p in zip(self.tracker.ids, self.tracker.pts, strict=True)}
+        else:
+            ids = detect_identified(img, self.prm)
         known = set(self._i3.ids.tolist())
         shared = [i for i in ids if i in known]
         side = NAN
@@ -335,7 +365,8 @@ class RenderedSensing:
 
     def _initial(self, img: np.ndarray) -> tuple[float, float]:
         """I1 from ``img`` (the tracker starts on it); (e13, e31) from the I1-I3 pair."""
-        self.tracker = Tracker(self.prm)
+        if not self.generic:  # a generic tracker keeps I3's features: it starts again
+            self.tracker = Tracker(self.prm)
         self.tracker.start(img)
         self._last = {}
         self._ar = None
@@ -343,13 +374,14 @@ class RenderedSensing:
         n = len(self.tracker)
         if n < self.min_n:
             raise SensingFailure(
-                Failure.TOO_FEW_FEATURES, f"the initial image I1 has {n} identified corners, fewer "
+                Failure.TOO_FEW_FEATURES, f"the initial image I1 has {n} "
+                f"{'tracked features' if self.generic else 'identified corners'}, fewer "
                 f"than vision.min_corners = {self.min_n}: the patterns are not in view")
         self._i1 = self._measured(self.tracker.ids, self.tracker.pts)
         shared = len(np.intersect1d(self._i1.ids, self._i3.ids, assume_unique=True))
         if shared < self.min_n:
             raise SensingFailure(
-                Failure.TOO_FEW_FEATURES, f"the initial image I1 shares {shared} identified corners with "
+                Failure.TOO_FEW_FEATURES, f"the initial image I1 shares {shared} {self._what} with "
                 f"the target image I3, fewer than vision.min_corners = {self.min_n}: the patterns "
                 "that the target sees are out of view from this start")
         p13 = self._pair("13", *self._i1.matched(self._i3))
@@ -361,12 +393,16 @@ class RenderedSensing:
     def retarget(self, key) -> tuple[float, float, Reading]:
         """The next route segment: the current image's corners become I1, the key's image
         (``key.image``, RGB) the target I3; (e13, e31) and the current image's reading against it."""
-        i3 = detect_identified(key.image, self.prm)
-        self._i3 = self._measured(np.fromiter(i3, int, len(i3)), np.array(list(i3.values())))
+        if self.generic:  # the key's features, and the current tracks identified against them
+            self.tracker.retarget(key.image)
+            self._i3 = self._measured(self.tracker.target_ids, self.tracker.target_pts)
+            self._i2 = self._measured(self.tracker.ids, self.tracker.pts)
+        else:
+            self._i3 = self._target(key.image)
         self._i1, self._ar, self._last = self._i2, None, {}
         shared = len(np.intersect1d(self._i1.ids, self._i3.ids, assume_unique=True))
         if shared < self.min_n:
-            raise SensingFailure(Failure.LOST_KEY, f"key {key.index} shares {shared} identified corners "
+            raise SensingFailure(Failure.LOST_KEY, f"key {key.index} shares {shared} {self._what} "
                                  f"with the current view, fewer than vision.min_corners = "
                                  f"{self.min_n}")
         p13 = self._pair("13", *self._i1.matched(self._i3))
@@ -406,7 +442,8 @@ class RenderedSensing:
         problems = [f"I2-I3: {p23.reason}" if not p23.valid else "",
                     f"I1-I2: {p12.reason}" if not p12.valid else "",
                     f"I2-I2ar: {par.reason}" if par is not None and not par.valid else ""]
-        match = self._match = rms_distance(p2, p3) if len(p2) else NAN
+        distance = median_distance if self.generic else rms_distance
+        match = self._match = distance(p2, p3) if len(p2) else NAN
         r = Reading(
             e23=p23.e_ab, e32=p23.e_ba, e12=p12.e_ab, e21=p12.e_ba,
             n12=p12.n, n23=p23.n, inliers12=p12.inliers, inliers23=p23.inliers, match23_px=match,

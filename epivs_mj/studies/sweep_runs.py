@@ -40,12 +40,14 @@ from epivs_mj.studies.sweep_file import START_KEYS, Sweep, cell, overridden
 START_COLUMNS = ("seed", "start.x", "start.z", "start.phi_deg")
 RESULT_COLUMNS = ("converged", "stop_reason", "position_m", "heading_deg", "sim_time_s",
                   "wall_time_s", "run_dir", "law", "path_length_m", "path_ratio", "reverse_m",
-                  "min_target_matches", "max_abs_v", "max_abs_w", "search_s", "step1_s", "step2_s",
+                  "min_target_matches", "inlier_ratio23", "max_abs_v", "max_abs_w", "search_s",
+                  "step1_s", "step2_s",
                   "settle_s", "route.keys_reached", "route.keys_total", "route.max_deviation_m",
                   "goal_reached", "message")
 
 #: results.csv columns copied from metrics.json as they are (``run.stats.Stats.metrics``).
 METRIC_COLUMNS = ("law", "path_length_m", "path_ratio", "reverse_m", "min_target_matches",
+                  "inlier_ratio23",
                   "max_abs_v", "max_abs_w", "search_s", "step1_s", "step2_s", "settle_s")
 
 #: results.csv columns of a route run (``route.*`` of metrics.json; empty for other runs).
