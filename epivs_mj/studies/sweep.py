@@ -7,7 +7,8 @@ shows one). The runs (``studies.sweep_runs``) go to ``DIR/runs/<run_id>``, one r
 into the same DIR resumes. ``DIR/plots`` holds the summary plots (``studies.sweep_plots``); when
 the grid varies ``controller.law``, ``DIR/compare.md`` compares the laws (``studies.compare``);
 when the grid or the conditions vary a real camera's key, ``DIR/camera_realism.md`` reports each
-condition (``studies.camera_report``).
+condition (``studies.camera_report``); when they vary ``vision.features`` or ``scene``,
+``DIR/features.md`` (``studies.features_report``).
 
 Runs go to local worker processes (spawned, one per core by default; a worker imports the package
 once and runs many jobs; one that dies is replaced and its run tried again, up to ``--retries``
@@ -92,10 +93,11 @@ def cmd_sweep(args: argparse.Namespace) -> int:
     finally:
         bar.close()
     plot(sw, rows, out)
-    from epivs_mj.studies import camera_report, compare
+    from epivs_mj.studies import camera_report, compare, features_report
 
     compare.maybe_report(sw.grid, rows, out, sw.name)  # compare.md and plots when the law varies
     camera_report.maybe_report(sw, rows, out)  # camera_realism.md when a real camera's key varies
+    features_report.maybe_report(sw, rows, out)  # features.md when the features or scene vary
     if not args.quiet:
         print(f"{sw.name}: {summary(rows, time.perf_counter() - t0, resumed)} -> {out / 'results.csv'}")
     return 1 if any(r.get("stop_reason") in FAILED for r in rows) else 0
