@@ -77,3 +77,32 @@ def test_points_sensing_in_the_gallery_takes_the_paper_cloud(scenario):
 
     scn = api.load(scenario, ['scene="gallery"', 'sensing="points"'])
     assert point_cloud(scn).shape == paper_points().shape
+
+
+def test_the_gallery_measures_the_epipoles_on_generic_features(scenario):
+    """In the gallery (no codes) the rendered sensing matches SIFT features: I1-I3 and I2-I3
+    epipoles within 1.5 px of eqs. (3)-(5) at the true poses, 2.7 m from the target."""
+    import numpy as np
+
+    from epivs_mj.geometry import TARGET, Pose, epipole
+    from epivs_mj.sensing.factory import make_sensing
+    from epivs_mj.world.plants import make_plant
+
+    scn = api.load(scenario, ['scene="gallery"', "camera.latency_s=0.0"])
+    plant = make_plant(scn)
+    sensing = make_sensing(scn, plant, np.random.default_rng(0))
+    try:
+        c1 = Pose(0.8, -2.5, np.radians(10.0))
+        e13, e31 = sensing.start(c1)
+        plant.set_command(0.2, 0.05)
+        plant.step(50)
+        r = sensing.measure(c1)
+        c2 = plant.pose()
+    finally:
+        sensing.close()
+        plant.close()
+    a = scn.camera.camera.alpha
+    assert sensing.front.points == "sift features"
+    assert abs(e13 - epipole(c1, TARGET, a)) < 1.5 and abs(e31 - epipole(TARGET, c1, a)) < 1.5
+    assert abs(r.e23 - epipole(c2, TARGET, a)) < 1.5 and abs(r.e32 - epipole(TARGET, c2, a)) < 1.5
+    assert r.n23 >= 100

@@ -6,7 +6,8 @@ plant. Only images are used: the true pose handed to ``measure`` is ignored.
 * start: render I3 at the target (the robot is moved there, then reset at C1, so the plant is
   exactly as after a fresh reset at C1), render I1; detect and identify the corners of both; e13,
   e31 from the I1-I3 pair, matched by corner identity (``vision.identify``).
-* measure: render I2, track the corners from the previous frame (``vision.Tracker``: Lucas-Kanade,
+* measure: render I2, track the corners from the previous frame (``vision.front``: the coded
+  ``vision.Tracker`` or the generic ``vision.generic.GenericTracker``; Lucas-Kanade,
   forward-backward check, re-detection and re-identification of lost corners); pairs by identity
   I2-I3 (e23, e32), I1-I2 (e12, e21) and, after ``store_aligned``, I2-I2ar (e22ar, e2ar2).
 * frames one ahead: with a latency of a control period or more (and a process allowed to start
@@ -41,7 +42,7 @@ import cv2
 import numpy as np
 
 from epivs_mj.config import auto
-from epivs_mj.config.scenario import Scenario, ScenarioError, estimator_of, features_of
+from epivs_mj.config.scenario import Scenario, estimator_of, features_of
 from epivs_mj.geometry import TARGET, Pose
 from epivs_mj.sensing.reading import (
     Failure,
@@ -54,11 +55,10 @@ from epivs_mj.sensing.reading import (
     zoom_fields,
 )
 from epivs_mj.vision.detection import centred
+from epivs_mj.vision.front import front_of
 from epivs_mj.vision.fundamental import NO_PARALLAX, PairEstimate, pair_epipoles
-from epivs_mj.vision.identification import detect_identified
 from epivs_mj.vision.measures import EPIPOLES_ONLY, pnp_pose, scale_error
 from epivs_mj.vision.params import VisionParams
-from epivs_mj.vision.tracker import Tracker
 from epivs_mj.world import render_worker
 from epivs_mj.world.render_worker import RenderWorker, RenderWorkerDied, RenderWorkerError
 
@@ -146,8 +146,7 @@ class RenderedSensing:
         #: What the images are matched by (``vision.features``): "coded" or a generic detector.
         self.features = features_of(scn)
         self.generic = self.features != "coded"
-        self._what = f"{self.features} features matched" if self.generic else "identified corners"
-        self.tracker = self._new_tracker()
+        self.front = front_of(self.features, self.prm)  # ``tracker`` too, for the video
         self.min_n = max(8, scn.vision.min_corners)
         self.planar_px = no_parallax_px(scn)
         self._i1 = self._i3 = self._i2 = Corners.empty()
@@ -177,25 +176,10 @@ class RenderedSensing:
 
     # -- helpers -----------------------------------------------------------------------------
 
-    def _new_tracker(self):
-        """A ``Tracker`` of the coded corners, or the ``GenericTracker`` of ``features``."""
-        if not self.generic:
-            return Tracker(self.prm)
-        from epivs_mj.vision.generic import GenericTracker
-        from epivs_mj.vision.keypoints import FeatureUnavailable
-
-        try:
-            return GenericTracker(self.features, self.prm)
-        except FeatureUnavailable as exc:
-            raise ScenarioError(f"vision.features: {exc}") from None
-
-    def _target(self, img: np.ndarray) -> Corners:
-        """The target image's corners (identified) or features (described, ids 0..M-1)."""
-        if self.generic:
-            self.tracker.take_target(img)
-            return self._measured(self.tracker.target_ids, self.tracker.target_pts)
-        i3 = detect_identified(img, self.prm)
-        return self._measured(np.fromiter(i3, int, len(i3)), np.array(list(i3.values())))
+    @property
+    def tracker(self):
+        """The current image's tracks (``ids``, ``pts``): the front end's."""
+        return self.front
 
     def _measured(self, ids: np.ndarray, pts: np.ndarray) -> Corners:
         """Centre-relative corner positions with the camera's Gaussian noise (drawn in the given
@@ -312,15 +296,15 @@ class RenderedSensing:
         if self.target_image is None:
             self.plant.reset(TARGET)
             with self.plant.target_light():
-                i3 = self._target(self._render())
+                i3 = self._measured(*self.front.target(self._render()))
         else:
-            i3 = self._target(self.target_image)
+            i3 = self._measured(*self.front.target(self.target_image))
         self.plant.reset(c1)  # exactly a fresh reset at C1: set_pose resets the whole state
         if len(i3.ids) < self.min_n:
-            what = f"{self.features} features" if self.generic else "identified corners"
             raise SensingFailure(
-                Failure.TOO_FEW_FEATURES, f"the target image I3 has {len(i3.ids)} {what}, "
-                f"fewer than vision.min_corners = {self.min_n}: the patterns are not in view")
+                Failure.TOO_FEW_FEATURES, f"the target image I3 has {len(i3.ids)} "
+                f"{self.front.points}, fewer than vision.min_corners = {self.min_n}: the patterns "
+                "are not in view")
         self._i3 = i3
         self._taken = True
 
@@ -338,11 +322,7 @@ class RenderedSensing:
         del c2
         img = self._frame()
         self.last_image = img
-        if self.generic:  # the features of the view that match I3's
-            self.tracker.start(img)
-            ids = {int(i): p for i, p in zip(self.tracker.ids, self.tracker.pts, strict=True)}
-        else:
-            ids = detect_identified(img, self.prm)
+        ids = self.front.view(img)
         known = set(self._i3.ids.tolist())
         shared = [i for i in ids if i in known]
         side = NAN
@@ -359,29 +339,26 @@ class RenderedSensing:
         img = self.last_image
         e13, e31 = self._initial(img)
         t0 = time.perf_counter()
-        self.tracker.update(img)
-        self._i2 = self._measured(self.tracker.ids, self.tracker.pts)
+        self.front.update(img)
+        self._i2 = self._measured(self.front.ids, self.front.pts)
         return e13, e31, self._read(t0, t0, time.perf_counter())
 
     def _initial(self, img: np.ndarray) -> tuple[float, float]:
         """I1 from ``img`` (the tracker starts on it); (e13, e31) from the I1-I3 pair."""
-        if not self.generic:  # a generic tracker keeps I3's features: it starts again
-            self.tracker = Tracker(self.prm)
-        self.tracker.start(img)
+        self.front.start(img)
         self._last = {}
         self._ar = None
         self._first = True
-        n = len(self.tracker)
+        n = len(self.front)
         if n < self.min_n:
             raise SensingFailure(
-                Failure.TOO_FEW_FEATURES, f"the initial image I1 has {n} "
-                f"{'tracked features' if self.generic else 'identified corners'}, fewer "
+                Failure.TOO_FEW_FEATURES, f"the initial image I1 has {n} {self.front.points}, fewer "
                 f"than vision.min_corners = {self.min_n}: the patterns are not in view")
-        self._i1 = self._measured(self.tracker.ids, self.tracker.pts)
+        self._i1 = self._measured(self.front.ids, self.front.pts)
         shared = len(np.intersect1d(self._i1.ids, self._i3.ids, assume_unique=True))
         if shared < self.min_n:
             raise SensingFailure(
-                Failure.TOO_FEW_FEATURES, f"the initial image I1 shares {shared} {self._what} with "
+                Failure.TOO_FEW_FEATURES, f"the initial image I1 shares {shared} {self.front.points} with "
                 f"the target image I3, fewer than vision.min_corners = {self.min_n}: the patterns "
                 "that the target sees are out of view from this start")
         p13 = self._pair("13", *self._i1.matched(self._i3))
@@ -393,16 +370,13 @@ class RenderedSensing:
     def retarget(self, key) -> tuple[float, float, Reading]:
         """The next route segment: the current image's corners become I1, the key's image
         (``key.image``, RGB) the target I3; (e13, e31) and the current image's reading against it."""
-        if self.generic:  # the key's features, and the current tracks identified against them
-            self.tracker.retarget(key.image)
-            self._i3 = self._measured(self.tracker.target_ids, self.tracker.target_pts)
-            self._i2 = self._measured(self.tracker.ids, self.tracker.pts)
-        else:
-            self._i3 = self._target(key.image)
+        self._i3 = self._measured(*self.front.retarget(key.image))
+        if self.generic:  # the current tracks were identified against the key: their ids changed
+            self._i2 = self._measured(self.front.ids, self.front.pts)
         self._i1, self._ar, self._last = self._i2, None, {}
         shared = len(np.intersect1d(self._i1.ids, self._i3.ids, assume_unique=True))
         if shared < self.min_n:
-            raise SensingFailure(Failure.LOST_KEY, f"key {key.index} shares {shared} {self._what} "
+            raise SensingFailure(Failure.LOST_KEY, f"key {key.index} shares {shared} {self.front.points} "
                                  f"with the current view, fewer than vision.min_corners = "
                                  f"{self.min_n}")
         p13 = self._pair("13", *self._i1.matched(self._i3))
@@ -419,13 +393,13 @@ class RenderedSensing:
         # the current image I2, kept for run videos (epivs_mj.outputs.video)
         img = self.last_image = self._frame()
         t1 = time.perf_counter()
-        self.tracker.update(img)
+        self.front.update(img)
         t2 = time.perf_counter()
-        if len(self.tracker) < self.min_n:
+        if len(self.front) < self.min_n:
             raise SensingFailure(
-                Failure.LOST_FEATURES, f"the current image tracks {len(self.tracker)} corners, fewer than "
+                Failure.LOST_FEATURES, f"the current image tracks {len(self.front)} corners, fewer than "
                 f"vision.min_corners = {self.min_n}")
-        self._i2 = self._measured(self.tracker.ids, self.tracker.pts)
+        self._i2 = self._measured(self.front.ids, self.front.pts)
         return self._read(t0, t1, t2)
 
     def _read(self, t0: float, t1: float, t2: float) -> Reading:
