@@ -62,6 +62,7 @@ def test_distorted_corners_match_opencv_projection(lab, k1: float):
     for pose in POSES:
         err = _corner_errors(world, renderer, k1, pose)
         assert np.median(err) < 0.15, (pose, np.median(err))
+        assert np.percentile(err, 90) < 0.2, (pose, np.percentile(err, 90))  # p95 0.17-0.21
         assert err.max() < 0.4, (pose, err.max())
 
 

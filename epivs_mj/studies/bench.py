@@ -142,6 +142,12 @@ def bench(repeats: int = 3, sweep_runs: int = 0) -> dict[str, Any]:
         res["camera"] = camera_costs()
     except Exception as exc:  # noqa: BLE001 - no renderer here: the rest of the figures stand
         res["camera"] = {"error": f"{type(exc).__name__}: {exc}"}
+    from epivs_mj.studies.bench_features import front_costs
+
+    try:
+        res["features"] = front_costs()
+    except Exception as exc:  # noqa: BLE001 - as the camera's
+        res["features"] = {"error": f"{type(exc).__name__}: {exc}"}
     if sweep_runs > 0:
         res["sweep"] = sweep_speedup(sweep_runs)
     res["targets"] = {k: {"target": v} for k, v in TARGETS.items()}
@@ -203,6 +209,13 @@ def _text(res: dict[str, Any]) -> str:
         lines += text(cam)
     elif cam:
         lines.append(f"real camera: not measured ({cam['error']})")
+    fe = res.get("features", {})
+    if "error" in fe:
+        lines.append(f"image front end: not measured ({fe['error']})")
+    elif fe:
+        from epivs_mj.studies.bench_features import text as features_text
+
+        lines += features_text(fe)
     if "sweep" in res:
         s = res["sweep"]
         lines.append(f"sweep of {s['runs']} points runs on mujoco: 1 worker {s['wall_s_1_workers']:.2f} s, "
