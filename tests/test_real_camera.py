@@ -10,7 +10,7 @@ import numpy as np
 import pytest
 
 from epivs_mj.config.scenario import ScenarioError, check_runnable, load
-from epivs_mj.world.sensor import AE_TARGET, AutoExposure, light_factor, sensor_readout
+from epivs_mj.world.sensor import AE_TARGET, AutoExposure, PixelNoise, light_factor, sensor_readout
 
 RENDERED = textwrap.dedent("""\
     sensing = "rendered"
@@ -29,18 +29,23 @@ RENDERED = textwrap.dedent("""\
 def test_pixel_noise_matches_the_model(full_well, read):
     """Shot noise (Poisson in the electrons) and read noise: the variance of a flat grey level m is
     (255 / FW) m + (255 r / FW)^2 + 1/12 (rounding), its mean m, within 4 %."""
-    rng = np.random.default_rng(3)
+    noise = PixelNoise(np.random.default_rng(3))
+    frames = []
     for m in (20.0, 100.0, 200.0):
-        out = sensor_readout(np.full((400, 400, 3), m, np.float32), full_well, read, rng)
+        out = sensor_readout(np.full((400, 400, 3), m, np.float32), full_well, read, noise)
+        frames.append(out.astype(float) - m)
         var = (255.0 / full_well) * m + (255.0 * read / full_well) ** 2 + 1.0 / 12.0
         got = out.astype(float)
         assert abs(got.mean() - m) < 0.05
         assert got.var() == pytest.approx(var, rel=0.04)
+    # a pixel's noise in one frame says nothing of its noise in the next
+    for a, b in zip(frames, frames[1:], strict=False):
+        assert abs(np.corrcoef(a.ravel(), b.ravel())[0, 1]) < 0.01
 
 
 def test_no_pixel_noise_is_rounding_only():
     signal = np.array([[[0.4, 254.6, 300.0]]], np.float32)
-    out = sensor_readout(signal, 0.0, 0.0, np.random.default_rng(0))
+    out = sensor_readout(signal, 0.0, 0.0, PixelNoise(np.random.default_rng(0)))
     assert out.dtype == np.uint8 and out.tolist() == [[[0, 255, 255]]]
 
 

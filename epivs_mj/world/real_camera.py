@@ -1,5 +1,5 @@
 """A real camera on the rendered frames: lens distortion, motion blur, rolling shutter, the light
-over the run, gain and pixel noise (issue: a study whose answers carry to a real robot).
+over the run, gain and pixel noise, so that what the law is measured under carries to a robot.
 
 MuJoCo renders an ideal pinhole. ``RealCamera.frame`` turns one render into what a real camera
 would deliver, in this order:
@@ -31,7 +31,7 @@ from epivs_mj.config.schema import ScenarioError
 from epivs_mj.config.tables import Scenario
 from epivs_mj.geometry import Camera
 from epivs_mj.world import lens, shutter
-from epivs_mj.world.sensor import AutoExposure, light_factor, sensor_readout
+from epivs_mj.world.sensor import AutoExposure, PixelNoise, light_factor, sensor_readout
 
 #: The stream of the run's seed that pixel noise draws from (any other draw uses stream 0).
 NOISE_STREAM = 24
@@ -116,7 +116,7 @@ class RealCamera:
         self._maps = lens.frame_map(camera, dist, self.render_camera) if warp else None
         self.needs_depth = effects.moves
         self._ae = AutoExposure(effects.auto_exposure_s) if effects.auto_exposure else None
-        self._rng = np.random.default_rng([effects.seed, NOISE_STREAM])
+        self._noise = PixelNoise(np.random.default_rng([effects.seed, NOISE_STREAM]))
 
     def frame(self, rgb: np.ndarray, depth: np.ndarray | None, v: float, w: float,
               t: float) -> np.ndarray:
@@ -141,4 +141,4 @@ class RealCamera:
             return cv2.convertScaleAbs(img, alpha=scale)
         signal = img.astype(np.float32)
         signal *= np.float32(scale)
-        return sensor_readout(signal, e.full_well_e, e.read_noise_e, self._rng)
+        return sensor_readout(signal, e.full_well_e, e.read_noise_e, self._noise)

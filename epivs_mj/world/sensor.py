@@ -1,11 +1,12 @@
 """The image sensor of a real camera: its gain (fixed or auto exposure), the light it sees over
-the run, shot and read noise, and 8-bit quantisation. Pure numpy.
+the run, shot and read noise, and 8-bit quantisation. numpy and OpenCV on arrays.
 
 A frame's linear signal is the ideal render's value (0-255) times the light's intensity factor
 (``light_factor``: drift and flicker) times the gain. The sensor turns it into electrons, 255
 being the full well ``full_well_e``: shot noise is Poisson in the electrons (drawn as its
 Gaussian limit, exact to well under a grey level from a few electrons on), read noise is
-Gaussian with std ``read_noise_e``; the value is clipped at the full well and rounded to 8 bits.
+Gaussian with std ``read_noise_e`` (the unit draws from ``PixelNoise``'s bank); the value is
+clipped at the full well and rounded to 8 bits.
 So a pixel of mean value m has the variance (255 / full_well_e) m + (255 read_noise_e /
 full_well_e)^2 + 1/12 (grey levels^2), the last term the rounding's.
 
@@ -60,23 +61,41 @@ class AutoExposure:
         return self.gain
 
 
+class PixelNoise:
+    """Unit normal draws for a frame's pixel values, from a bank made once: twice a frame's values
+    of OpenCV normals (``cv2.randn``, seeded from ``rng``), read at an offset drawn from ``rng``
+    each frame. Each frame's draws are independent unit normals; two frames' are the same bank at
+    two random offsets, so a pixel's draws in two frames are independent too (a draw per pixel
+    value each frame cost 4-5 ms on this project's machine, the bank's view nothing)."""
+
+    def __init__(self, rng: np.random.Generator):
+        self.rng = rng
+        self._bank: np.ndarray | None = None
+
+    def draw(self, shape: tuple[int, ...]) -> np.ndarray:
+        n = int(np.prod(shape))
+        if self._bank is None or len(self._bank) < 2 * n:
+            self._bank = np.empty((1, 2 * n), np.float32)  # one channel: randn's scalar std
+            cv2.setRNGSeed(int(self.rng.integers(2**31 - 1)))  # would set the first one only
+            cv2.randn(self._bank, 0.0, 1.0)
+            self._bank = self._bank.ravel()
+        start = int(self.rng.integers(0, len(self._bank) - n + 1))
+        return self._bank[start:start + n].reshape(shape)
+
+
 def sensor_readout(signal: np.ndarray, full_well_e: float, read_noise_e: float,
-                   rng: np.random.Generator) -> np.ndarray:
+                   noise: PixelNoise) -> np.ndarray:
     """uint8 frame of the linear ``signal`` (float, grey levels 0-255 at the full well): shot and
-    read noise when ``full_well_e`` > 0, clipped and rounded (see the module). The unit normal
-    draws are OpenCV's (``cv2.randn``, a few times faster than numpy's), seeded from ``rng``
-    once a frame."""
+    read noise when ``full_well_e`` > 0 (unit draws from ``noise``), clipped and rounded (see the
+    module)."""
     s = np.array(signal, dtype=np.float32)  # a copy: the caller's signal is left as it is
     if full_well_e > 0.0:
         e_per_level = np.float32(full_well_e / 255.0)
         np.clip(s, 0.0, 255.0, out=s)
         s *= e_per_level  # electrons
         std = cv2.sqrt(s + np.float32(read_noise_e) ** 2)
-        unit = np.empty((s.shape[0], s.size // s.shape[0]), np.float32)  # one channel: randn's
-        cv2.setRNGSeed(int(rng.integers(2**31 - 1)))  # scalar std would set the first one only
-        cv2.randn(unit, 0.0, 1.0)
-        unit = unit.reshape(s.shape)
-        s += std * unit
+        std *= noise.draw(s.shape)
+        s += std
         s /= e_per_level
     np.maximum(s, 0.0, out=s)
     return cv2.convertScaleAbs(s)  # rounded to the nearest level, saturated at 255
