@@ -21,6 +21,21 @@ PAPER_LAB = ['controller.profile="paper"', "controller.d23_m=5.0", "controller.d
 os.environ.setdefault("MUJOCO_GL", "egl")
 
 
+#: A bare rendered lab scenario (the MuJoCo plant, 10 Hz, 0.1 s latency, lab_direct's start), as
+#: a user writes one; tests add keys to it.
+RENDERED_TOML = """\
+sensing = "rendered"
+plant = "mujoco"
+[start]
+x = 0.8
+z = -2.5
+phi_deg = 10.0
+[camera]
+rate_hz = 10.0
+latency_s = 0.1
+"""
+
+
 def interrupt_run(scenario: Path, out: Path, rows: int) -> tuple[subprocess.Popen, str]:
     """Start ``epivs-mj run SCENARIO --out OUT`` in its own process group, send it SIGINT once
     ``log.csv`` has ``rows`` lines, and wait; returns the process and its stderr."""
@@ -75,3 +90,16 @@ def workers(monkeypatch):
 
     monkeypatch.setattr(render_worker.RenderWorker, "__init__", record)
     return made
+
+
+@pytest.fixture(scope="module")
+def lab_world(render_backend: str):
+    """The lab's World of the default camera and a Renderer of it (closed after the module)."""
+    from epivs_mj.geometry import Camera
+    from epivs_mj.world.physics import World
+    from epivs_mj.world.rendering import Renderer
+
+    world = World(Camera())
+    renderer = Renderer(world.model)
+    yield world, renderer
+    renderer.close()

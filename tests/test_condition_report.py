@@ -6,27 +6,17 @@ no rendering."""
 from __future__ import annotations
 
 import math
-import textwrap
 from pathlib import Path
 
 import pytest
+from conftest import RENDERED_TOML
 
 from epivs_mj.config.scenario import load
 from epivs_mj.geometry import TARGET, Pose, epipole
 from epivs_mj.studies import camera_report, condition_report, features_report
 from epivs_mj.studies.sweep_file import load_sweep
 
-RENDERED = textwrap.dedent("""\
-    sensing = "rendered"
-    plant = "mujoco"
-    [start]
-    x = 0.8
-    z = -2.5
-    phi_deg = 10.0
-    [camera]
-    rate_hz = 10.0
-    latency_s = 0.1
-    """)
+RENDERED = RENDERED_TOML
 
 FEATURES = Path(__file__).resolve().parents[1] / "scenarios" / "studies" / "features.toml"
 

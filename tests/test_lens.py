@@ -16,14 +16,8 @@ POSES = [Pose(-1.0, -3.0, 0.0), Pose(0.5, -2.0, 0.2)]
 
 
 @pytest.fixture(scope="module")
-def lab(render_backend: str):
-    from epivs_mj.world.physics import World
-    from epivs_mj.world.rendering import Renderer
-
-    world = World(CAM)
-    renderer = Renderer(world.model)
-    yield world, renderer
-    renderer.close()
+def lab(lab_world):
+    return lab_world
 
 
 def _corner_errors(world, renderer, k1: float, pose: Pose) -> np.ndarray:

@@ -8,21 +8,12 @@ import textwrap
 
 import numpy as np
 import pytest
+from conftest import RENDERED_TOML
 
 from epivs_mj.config.scenario import ScenarioError, check_runnable, load
 from epivs_mj.world.sensor import AE_TARGET, AutoExposure, PixelNoise, light_factor, sensor_readout
 
-RENDERED = textwrap.dedent("""\
-    sensing = "rendered"
-    plant = "mujoco"
-    [start]
-    x = 0.8
-    z = -2.5
-    phi_deg = 10.0
-    [camera]
-    rate_hz = 10.0
-    latency_s = 0.1
-    """)
+RENDERED = RENDERED_TOML
 
 
 @pytest.mark.parametrize("full_well, read", [(6000.0, 4.0), (20000.0, 0.0), (1500.0, 12.0)])

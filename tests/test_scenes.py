@@ -3,25 +3,13 @@ the one-line errors of what cannot run there."""
 
 from __future__ import annotations
 
-import textwrap
-
 import pytest
-from conftest import ROOT
+from conftest import RENDERED_TOML, ROOT
 
 from epivs_mj import api
 from epivs_mj.config.scenario import ScenarioError, features_of, load
 
-RENDERED = textwrap.dedent("""\
-    sensing = "rendered"
-    plant = "mujoco"
-    [start]
-    x = 0.8
-    z = -2.5
-    phi_deg = 10.0
-    [camera]
-    rate_hz = 10.0
-    latency_s = 0.1
-    """)
+RENDERED = RENDERED_TOML
 
 
 @pytest.fixture

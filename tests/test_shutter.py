@@ -22,14 +22,8 @@ EDGE_COL, EDGE_ROWS = 277, range(270, 445, 5)
 
 
 @pytest.fixture(scope="module")
-def lab(render_backend: str):
-    from epivs_mj.world.physics import World
-    from epivs_mj.world.rendering import Renderer
-
-    world = World(CAM)
-    renderer = Renderer(world.model)
-    yield world, renderer
-    renderer.close()
+def lab(lab_world):
+    return lab_world
 
 
 def _shot(lab, pose: Pose) -> tuple[np.ndarray, np.ndarray]:

@@ -71,8 +71,4 @@ def maybe_report(sw: Sweep, rows: Sequence[dict], out: Path) -> list[Path]:
     """The sweep's hook: ``DIR/camera_realism.md`` when ``sw`` varies a real camera's key."""
     if not varies(sw):
         return []
-    from epivs_mj.outputs import record
-
-    md = Path(out) / "camera_realism.md"
-    record.write_atomic(md, markdown(sw, rows, Path(out)))
-    return [md]
+    return condition_report.write(out, "camera_realism.md", markdown(sw, rows, Path(out)))

@@ -188,3 +188,12 @@ def table(rows: Sequence[dict], out: Path, grid_keys: Sequence[str]) -> tuple[li
     """The table's lines (header included) and its rows, one per condition."""
     stats = [row_of(name, rs, out) for name, rs in groups(rows, grid_keys).items()]
     return header() + [s.markdown() for s in stats], stats
+
+
+def write(out: Path, name: str, text: str) -> list[Path]:
+    """``out/name`` written atomically with ``text``; the list of it (a sweep hook's return)."""
+    from epivs_mj.outputs import record
+
+    md = Path(out) / name
+    record.write_atomic(md, text)
+    return [md]

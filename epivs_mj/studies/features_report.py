@@ -149,8 +149,4 @@ def maybe_report(sw: Sweep, rows: Sequence[dict], out: Path) -> list[Path]:
     """The sweep's hook: ``DIR/features.md`` when ``sw`` varies ``vision.features`` or ``scene``."""
     if not varies(sw):
         return []
-    from epivs_mj.outputs import record
-
-    md = Path(out) / "features.md"
-    record.write_atomic(md, markdown(sw, rows, Path(out)))
-    return [md]
+    return condition_report.write(out, "features.md", markdown(sw, rows, Path(out)))

@@ -17,15 +17,10 @@ from epivs_mj.vision.params import VisionParams
 from epivs_mj.vision.tracker import Tracker
 
 
-class CodedFront:
-    """The coded corners: identified by their squares' codes, tracked by ``Tracker``."""
+class _Tracks:
+    """The current image's tracks of a front end: its tracker's ``ids``, ``pts`` and count."""
 
-    #: How its points are named in messages.
-    points = "identified corners"
-
-    def __init__(self, prm: VisionParams):
-        self.prm = prm
-        self.tracker = Tracker(prm)
+    tracker: Tracker  # or a generic.GenericTracker: the same ids, pts and len
 
     @property
     def ids(self) -> np.ndarray:
@@ -37,6 +32,17 @@ class CodedFront:
 
     def __len__(self) -> int:
         return len(self.tracker)
+
+
+class CodedFront(_Tracks):
+    """The coded corners: identified by their squares' codes, tracked by ``Tracker``."""
+
+    #: How its points are named in messages.
+    points = "identified corners"
+
+    def __init__(self, prm: VisionParams):
+        self.prm = prm
+        self.tracker = Tracker(prm)
 
     def target(self, img: np.ndarray) -> tuple[np.ndarray, np.ndarray]:
         """The identified corners of the target image I3: ids (N,), positions (N, 2)."""
@@ -60,7 +66,7 @@ class CodedFront:
         return self.target(img)
 
 
-class GenericFront:
+class GenericFront(_Tracks):
     """Generic features of one detector (``kind``), identities from I3 (``generic.GenericTracker``)."""
 
     def __init__(self, kind: str, prm: VisionParams):
@@ -69,17 +75,6 @@ class GenericFront:
         self.kind = kind
         self.points = f"{kind} features"
         self.tracker = GenericTracker(kind, prm)
-
-    @property
-    def ids(self) -> np.ndarray:
-        return self.tracker.ids
-
-    @property
-    def pts(self) -> np.ndarray:
-        return self.tracker.pts
-
-    def __len__(self) -> int:
-        return len(self.tracker)
 
     def target(self, img: np.ndarray) -> tuple[np.ndarray, np.ndarray]:
         """The described features of I3: ids 0..M-1 and their positions."""
