@@ -18,7 +18,7 @@ import numpy as np
 from epivs_mj.config.scenario import ScenarioError, load
 from epivs_mj.geometry import TARGET, Pose, epipole
 
-#: The shortest baseline (m) at which a period's epipoles count (the generic-features issue's 1 m).
+#: The shortest baseline (m) at which a period's epipoles count (near the target the epipoles are 0/0).
 MIN_BASELINE_M = 1.0
 
 

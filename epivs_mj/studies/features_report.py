@@ -7,7 +7,7 @@ The sweep's hook (``maybe_report``) writes it when the sweep varies ``vision.fea
 against eqs. (3)-(5), fewest I2-I3 matches, median inlier ratio, vision cost per frame, other
 stops). Below it, each generic detector (orb, sift, akaze where runs used it) is judged by a
 written rule (``EPIPOLE_RULE``): the median epipole error of its runs at baselines of at least
-1 m is at most ``MAX_EPIPOLE_PX`` (the generic-features issue's 1.5 px). Then what
+1 m is at most ``MAX_EPIPOLE_PX`` (1.5 px, the figure the study is held to). Then what
 ``vision.features = "auto"`` picks in a scene without codes (``config.auto.features``), and whether
 this sweep's figures agree with it. Each run's detector and scene are read from its folder's
 scenario.toml ("auto" resolved: ``scenario.features_of``), not from the condition's name.
@@ -32,9 +32,9 @@ __all__ = ["EPIPOLE_RULE", "FEATURE_KEYS", "MAX_EPIPOLE_PX", "Verdict", "auto_pi
 
 #: The keys whose variation makes a sweep a features study.
 FEATURE_KEYS = ("vision.features", "scene")
-#: The issue's figure: the most median epipole error (px) a generic detector may leave at >= 1 m.
+#: The study's figure: the most median epipole error (px) a generic detector may leave at >= 1 m.
 MAX_EPIPOLE_PX = 1.5
-EPIPOLE_RULE = (f"a generic detector meets the issue's figure when the median, over the runs "
+EPIPOLE_RULE = (f"a generic detector meets the study's figure when the median, over the runs "
                 f"that used it, of each run's median epipole error (|e23|, |e32| against eqs. (3)-(5) "
                 f"at the true poses, over the periods at least {MIN_BASELINE_M:g} m from the "
                 f"target) is at most {MAX_EPIPOLE_PX:g} px")
