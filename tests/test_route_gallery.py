@@ -85,7 +85,7 @@ def test_the_teach_drives_the_path_on_the_mujoco_robot_clear_of_every_geom():
     assert math.hypot(end.x - scn.route.waypoints[-1][0], end.z - scn.route.waypoints[-1][1]) < 0.05
 
 
-@pytest.mark.slow
+@pytest.mark.long  # 60-70 s: the whole 11.4 m route on SIFT; -m long runs it
 def test_the_gallery_route_repeats_on_sift_to_its_last_key(tmp_path):
     """The whole run (about 1.5 min of wall time): every key reached, within 5 cm and 2 deg of the
     last (measured: 19 keys, 2.2 cm, 0.37 deg, 8 cm off the taught path at most, 62.3 s sim)."""
