@@ -51,14 +51,14 @@ def front_costs(frames: int = 20) -> dict[str, Any]:
             continue
         i3, imgs = shots[scene]
         front = front_of(feats, VisionParams(layout=scene))
-        front.target(i3)
+        i3_ids = set(front.target(i3)[0].tolist())
         front.start(imgs[0])
         times = []
         for img in imgs[1:]:
             t0 = time.perf_counter()
             front.update(img)
             times.append((time.perf_counter() - t0) * 1e3)
-        held = len(set(front.ids.tolist()) & set(front.target(i3)[0].tolist()))
+        held = len(set(front.ids.tolist()) & i3_ids)
         out[f"{scene}/{feats}"] = {"update_ms": median(times), "target_ids": held}
     return out
 

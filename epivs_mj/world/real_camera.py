@@ -139,6 +139,4 @@ class RealCamera:
             scale *= self._ae.update(img, t, scale)
         if e.full_well_e <= 0.0:  # gain only: rounded and saturated at once
             return cv2.convertScaleAbs(img, alpha=scale)
-        signal = img.astype(np.float32)
-        signal *= np.float32(scale)
-        return sensor_readout(signal, e.full_well_e, e.read_noise_e, self._noise)
+        return sensor_readout(img, e.full_well_e, e.read_noise_e, self._noise, scale)

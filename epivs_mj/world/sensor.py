@@ -84,11 +84,11 @@ class PixelNoise:
 
 
 def sensor_readout(signal: np.ndarray, full_well_e: float, read_noise_e: float,
-                   noise: PixelNoise) -> np.ndarray:
-    """uint8 frame of the linear ``signal`` (float, grey levels 0-255 at the full well): shot and
-    read noise when ``full_well_e`` > 0 (unit draws from ``noise``), clipped and rounded (see the
-    module)."""
-    s = np.array(signal, dtype=np.float32)  # a copy: the caller's signal is left as it is
+                   noise: PixelNoise, scale: float = 1.0) -> np.ndarray:
+    """uint8 frame of the linear signal ``scale`` times ``signal`` (grey levels 0-255 at the full
+    well; the light and the gain in ``scale``): shot and read noise when ``full_well_e`` > 0 (unit
+    draws from ``noise``), clipped and rounded (see the module)."""
+    s = np.multiply(signal, np.float32(scale), dtype=np.float32)  # new: the caller's is left as it is
     if full_well_e > 0.0:
         e_per_level = np.float32(full_well_e / 255.0)
         np.clip(s, 0.0, 255.0, out=s)
