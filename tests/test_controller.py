@@ -350,32 +350,33 @@ def test_path_scale_only_raises_the_belief():
 
 def test_a_far_start_converges_at_the_pace_of_its_true_distance():
     """From (2.2, -11.74, 11.8 deg) of the paper's region, 5 m believed against 11.9 m: with the
-    belief alone step 1 runs its governed clock at a quarter speed while the robot crawls along
-    the line to C3 at k_v, and the run needs over 60 s (T = 16 s); with the distance raised by
-    the path it stops within 45 s, at the same millimetres."""
+    belief alone every gain of the law is 2.4 times too small, and the run takes over 45 s
+    (T = 16 s; over 60 s before step 1's saturation read the references' v, 52 s since); with
+    the distance raised by the path it stops within 25 s, at the same millimetres."""
     start = Pose(2.2, -11.74, math.radians(11.8))
     slow = Gains(T_s=16.0, distance_scale="belief", band_rate=0.0, band_speed="k_v",
                  governor_margin=0.0, heading_switch_m=0.0).resolved(50.0)
     final, cmds = closed_loop(start, slow, duration=60.0)
-    assert not cmds[-1].stop
-    final, cmds = closed_loop(start, Gains(T_s=16.0).resolved(50.0), duration=45.0)
+    assert len(cmds) / 50.0 > 45.0
+    final, cmds = closed_loop(start, Gains(T_s=16.0).resolved(50.0), duration=25.0)
     assert cmds[-1].stop and math.hypot(final.x, final.z) < 0.005
 
 
 def test_step1_that_passes_through_c3_hands_over_to_step2():
-    """From (4.51, -10.39, 26.3 deg) (ideal mode, 50 Hz) step 1's bounded law drives along the line
-    to C3 and, under exact epipoles that never lose their parallax, through it: without
-    step2_passed the robot is still beyond C3 (z > 0) and moving at 30 s (the MuJoCo study's run
-    backed 0.5 m away and ended diverged); with it, step 2 starts just past C3 and stops there.
-    (Found before escape_ratio = 0.15, whose reference takes this start another way.)"""
-    start = Pose(4.5146, -10.3872, math.radians(26.349))
-    off = Gains(T_s=16.0, step2_passed=0.0, escape_ratio=0.0, band_speed="k_v",
-                governor_margin=0.0, heading_switch_m=0.0).resolved(50.0)
-    final, cmds = closed_loop(start, off, duration=30.0)
-    assert not cmds[-1].stop and final.z > 0.05
-    on = Gains(T_s=16.0, escape_ratio=0.0).resolved(50.0)
-    final, cmds = closed_loop(start, on, duration=30.0)
-    assert cmds[-1].stop and math.hypot(final.x, final.z) < 0.005
+    """A robot driven along the target's axis through C3 in step 1 (exact epipoles never lose
+    their parallax, and along a line through C3 they do not change): with step2_passed the
+    triangle's |C2 C3| / |C1 C3|, come near 0 and grown again, starts step 2 within 3 cm past
+    C3; without it step 1 goes on (the MuJoCo study's run backed 0.5 m away and ended diverged)."""
+    c1 = Pose(1.0, -3.0, math.radians(18.0))
+    e13, e31 = epipole(c1, TARGET, ALPHA), epipole(TARGET, c1, ALPHA)
+    for passed, want in ((0.05, True), (0.0, False)):
+        ctl = c.EpipolarSMC(Gains(T_s=60.0, step2_passed=passed).resolved(50.0))
+        ctl.reset(e13, e31, e13, e31)
+        zs = [z for z in (-0.5 + 0.005 * k for k in range(200))
+              if ctl(1.0 + 0.02 * (z + 0.5) / 0.005, measured(Pose(0.0, z, 0.0), c1)).step == 2]
+        assert bool(zs) == want
+        if want:
+            assert 0.0 < zs[0] < 0.03
 
 
 def test_zoom_depth_and_scene_depth_invert_a_plane():

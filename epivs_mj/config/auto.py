@@ -2,7 +2,7 @@
 
 One small pure function per setting, of plain values (so that the law's settings, ``gains.Gains``,
 can use them below the scenario's tables); each docstring gives the rule and why. The callers:
-``Gains.resolved`` (``threshold_rad``, ``boundary_px``), ``scenario.estimator_of``
+``Gains.resolved`` (``threshold_rad``, ``boundary_px``, ``k0``), ``scenario.estimator_of``
 (``vision.estimator``), ``sensing.factory`` (``vision.estimator`` of points sensing,
 ``points.cloud``) and ``sensing.rendered`` (``vision.no_parallax_px``). ``controller.stop_px`` and
 ``controller.stop_heading_px`` stay ``"auto"`` here: the law scales them every period
@@ -36,6 +36,25 @@ def boundary_px(alpha_e: float, k_w: float, tau: float) -> float:
     loop gain k_w alpha_e / boundary at 1 / (2 tau), which the delay (and the wheels' lag) leaves
     stable, where a thinner layer limit-cycles."""
     return BOUNDARY_DELAYS * alpha_e * k_w * tau
+
+
+#: k0 = "auto": the depth's rate times the delay (half the 0.3 that e' = -k e(t - tau) allows
+#: without overshoot, below 1 / e), and the range it is taken in (1 / s: the paper's 1 at the
+#: slowest loops, 3 where the MuJoCo wheels and image noise still follow).
+K0_DELAY = 0.15
+K0_RANGE = (1.0, 3.0)
+
+
+def k0(tau: float) -> float:
+    """``controller.k0``, the rate of step 2's depth (1/s), for a delay ``tau`` = period + latency
+    (s): 0.15 / tau within [1, 3] (``K0_DELAY``, ``K0_RANGE``). On the surface s = 0 of (20) the
+    depth decays as e^(-k0 t); the delay alone leaves e' = -k0 e(t - tau) without overshoot for
+    k0 tau < 1 / e, and at the paper's 1 / s the last metre to 1 mm took 7 s whatever the loop.
+    Half that product, because step 2's heading settles through a boundary layer as wide as the
+    delay: at 0.3 / tau (1.5 / s at 10 Hz with 0.1 s) the robot drove farther along a line a few
+    tenths of a degree off the target's axis, and rendered lab runs stopped 0.34 cm out (p95,
+    against 0.13 at 1 / s). Loops with tau >= 0.15 s keep the paper's 1 / s."""
+    return min(K0_RANGE[1], max(K0_RANGE[0], K0_DELAY / tau))
 
 
 def estimator(name: str, sensing: str, route_active: bool) -> str:

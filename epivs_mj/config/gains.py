@@ -52,8 +52,9 @@ class Gains:
                         le=MAX_GAIN)
     k_w: float = setting(0.1, "rotational gain of the bounded laws (16) and (22) (rad/s)",
                         gt=0.0, le=MAX_GAIN)
-    k0: float = setting(1.0, "integral weight of the sliding surface (20) (1/s)", ge=0.001,
-                       le=MAX_GAIN)
+    k0: float = setting(AUTO, "integral weight of the sliding surface (20), the rate of step 2's "
+                        "depth (1/s); auto: 0.15 / tau within [1, 3], tau = period + latency (the "
+                        "paper: 1)", ge=0.001, le=MAX_GAIN, auto=True)
     k1: float = setting(1.0, "switched gain of eq. (21) (px/s)", ge=0.0, le=MAX_GAIN)
     e23_switch_px: float = setting(20.0, "step 2: switch w from e23 to e22ar once |e23| exceeds this "
                                    "(px), eq. (22)", gt=0.0)
@@ -83,6 +84,12 @@ class Gains:
                                   "epipoles could not finish its alignment; beyond about 0.3 the "
                                   "turn away from the target loses its corners; 0 = off, the paper)",
                                   ge=0.0, le=10.0)
+    mirror_max_deg: float = setting(15.0, "a start with e23(0) on the side of e32(0) (Fig. 4b): the e23 "
+                                    "reference of (18) starts at its mirror sigma e23(0), at most "
+                                    "this far past the target's direction (deg; the escape floor "
+                                    "still holds): a mirror 27 deg past it turned a rendered "
+                                    "target's corners out of view (90 = no limit, the paper)",
+                                    ge=0.0, le=90.0)
     governor: bool = setting(True, "step 1 runs the references (18) on a clock that slows by the "
                              "factor the command was saturated by (at most to governor_min): "
                              "references a saturated robot cannot follow wait for it, and step 2 "
@@ -168,6 +175,10 @@ class Gains:
                                     "line C1 C3 with phi2 = 0, so the robot must reach that line along "
                                     "the target's axis, where step 1 left it (0 = off, the paper)",
                                     ge=0.0, le=90.0)
+    turn_rate: float = setting(1.0, "step 2 with final_heading = e21: the bounded rotation of (22) "
+                               "turns at max(k_w, this times the heading error in rad) (1/s), up "
+                               "to w_max, instead of the fixed k_w: a heading 90 deg off took 16 s "
+                               "at k_w = 0.1 rad/s (0 = k_w, the paper)", ge=0.0, le=MAX_GAIN)
     hold_decay: float = setting(0.5, "a period without usable epipoles repeats the last command "
                                 "times this (1 = hold it, 0 = stop)", ge=0.0, le=1.0)
     distance_scale: str = setting("path", "with distances = triangle: belief (the triangle scaled by "
@@ -237,6 +248,7 @@ class Gains:
 
         - threshold_rad = max(0.03, 0.4 tau) (``auto.threshold_rad``);
         - boundary_px = 2 alpha_e k_w tau (``auto.boundary_px``);
+        - k0 = 0.15 / tau within [1, 3] (``auto.k0``);
         - stop_px, stop_heading_px stay ``"auto"``: the law scales them every period
           (``EpipolarSMC._arrived``).
         """
@@ -246,18 +258,20 @@ class Gains:
             kw["threshold_rad"] = auto.threshold_rad(tau)
         if self.boundary_px == AUTO:
             kw["boundary_px"] = auto.boundary_px(self.alpha_e, self.k_w, tau)
+        if self.k0 == AUTO:
+            kw["k0"] = auto.k0(tau)
         return replace(self, **kw)
 
 
 #: Defaults that differ from the robust ones (the dataclass defaults), by profile.
-_PAPER = dict(d23_m=10.0, d12_m=10.0, threshold_rad=0.03, escape_band=3.0, distances="constant",
+_PAPER = dict(d23_m=10.0, d12_m=10.0, threshold_rad=0.03, k0=1.0, escape_band=3.0, distances="constant",
               surface_hold=False, governor=False, rotate_first=False, saturation="curvature",
               boundary_px=0.0, stop_px=0.05, stop_heading_px=1.5, stop_periods=1, step2_entry="time",
               step2_early_periods=1, hold_decay=1.0, accel_max=0.0,
               turn_first_deg=0.0, e23_switch_periods=1, distance_scale="belief", band_rate=0.0,
               step2_passed=0.0, depth_cue="e12", escape_ratio=0.0, search=False,
               governor_margin=0.0, band_speed="k_v",
-              heading_switch_m=0.0)
+              heading_switch_m=0.0, turn_rate=0.0, mirror_max_deg=90.0)
 PROFILE_DEFAULTS: dict[str, dict] = {
     "robust": {},
     "paper": _PAPER,

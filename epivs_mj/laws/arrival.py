@@ -8,13 +8,21 @@ from collections import deque
 
 #: Periods of step 2 over which the noise of xi12, xi21 is estimated for the auto stop.
 NOISE_WINDOW = 8
+#: A window whose noise floor is below this fraction of the tolerance is quiet: the stop reads its
+#: last value, not its mean.
+QUIET = 1.0 / 3.0
 
 
 def reached(x: float, xs: deque, tol: float, cap: float) -> bool:
     """A stop condition under noise: the mean of the window ``xs`` within
     min(max(tol, 2 sigma / sqrt(n)), cap) and the current ``x`` within min(max(tol, 3 sigma), cap),
-    sigma the ``noise_floor`` of the window."""
+    sigma the ``noise_floor`` of the window; in a quiet window (four values or more, sigma below
+    ``QUIET`` tol) the current ``x`` within ``tol``."""
     sigma = noise_floor(xs)
+    if len(xs) >= 4 and sigma < QUIET * tol:
+        # No noise to average out: the window's mean only lags a signal still coming in (at 5 Hz
+        # its 8 periods are 1.6 s, and the mean of a decay at k0 = 1 / s is 2.5 times its last value).
+        return abs(x) < tol
     mean = sum(xs) / len(xs)
     return (abs(mean) < min(max(tol, 2.0 * sigma / math.sqrt(len(xs))), cap)
             and abs(x) < min(max(tol, 3.0 * sigma), cap))

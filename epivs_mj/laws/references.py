@@ -30,7 +30,8 @@ def references(t: float, e23_start: float, e32_0: float, T: float) -> tuple[floa
 
 
 def e23_reference_start(e23_0: float, e32_0: float, alpha_e: float, T_h: float,
-                        escape_band: float, escape_ratio: float = 0.0) -> float:
+                        escape_band: float, escape_ratio: float = 0.0,
+                        mirror_max: float = math.inf) -> float:
     """Initial value of the e23 reference.
 
     The paper's (18) starts at sigma e23(0) with sigma = -sign(e23(0) e32(0)), i.e. at
@@ -41,10 +42,17 @@ def e23_reference_start(e23_0: float, e32_0: float, alpha_e: float, T_h: float,
     under (18) the depth shrinks as c(t)^(psi2 / (phi2 - psi2)), so a small initial phi2 - psi2
     against psi2 brings the robot to the target long before T, where the epipoles are 0/0.
     escape_band = escape_ratio = 0 gives (18) as printed.
+
+    A start with e23(0) on the side of e32(0) (Fig. 4b) has its reference at the mirror of e23(0),
+    at most ``mirror_max`` rad past the target's direction (``controller.mirror_max_deg``; the
+    floor still holds): a mirror 27 deg past it turned a rendered target's corners out of view.
     """
     side = -1.0 if e32_0 > 0.0 else 1.0
     floor = max(alpha_e * math.tan(min(escape_band * T_h, 1.2)), escape_ratio * abs(e32_0))
-    return side * max(abs(e23_0), floor)
+    size = abs(e23_0)
+    if e23_0 * side < 0.0 and mirror_max < math.pi / 2:
+        size = min(size, alpha_e * math.tan(mirror_max))
+    return side * max(size, floor)
 
 
 def depth_exponent(e23_start: float, e32_0: float, alpha: float) -> float:

@@ -81,7 +81,7 @@ class EpipolarSMC:
     """The two-step sliding-mode controller of the paper (eqs. 12-22)."""
 
     def __init__(self, gains: Gains):
-        for name in ("threshold_rad", "boundary_px"):
+        for name in ("threshold_rad", "boundary_px", "k0"):
             if getattr(gains, name) == AUTO:
                 raise ValueError(f"controller.{name} is 'auto': resolve the gains for the loop's "
                                  "rate and latency first (Gains.resolved)")
@@ -108,7 +108,7 @@ class EpipolarSMC:
         self._e13, self._e31 = e13, e31
         self._e32_0 = e32_0
         self._e23_start = e23_reference_start(e23_0, e32_0, g.alpha_e, g.T_h, g.escape_band,
-                                              g.escape_ratio)
+                                              g.escape_ratio, math.radians(g.mirror_max_deg))
         self.step = 1
         self._xi0 = 0.0
         self._t_prev = 0.0
@@ -301,10 +301,15 @@ class EpipolarSMC:
         if g.saturation == "wheels":
             # w for the v the robot can give: from e23' = M11 v + M12 w = u_c of (10), which is
             # (15)'s w when v is not clipped, and still tracks e23 when it is.
-            # A v far beyond reach (over twice v_max: the singularity of (11) is near) is applied
-            # scaled by 2 v_max / |v|: the farther from feasible, the slower the robot drives
-            # along the line to C3 while w turns it out of the band.
-            v_ok = max(-g.v_max, min(g.v_max, v)) * min(1.0, 2.0 * g.v_max / abs(v)) if v else 0.0
+            # A v far beyond reach is applied scaled by 2 v_max over the v that the references
+            # and the switched term ask for (v_ff, without the proportional term): near the
+            # singularity of (11) that is large, and the robot drives the slower along the line
+            # to C3 while w turns it out of the band. A robot that lags its e32 reference far
+            # from the singularity drives at v_max to catch up (scaled by the whole v, the lag
+            # itself made it crawl).
+            u_ff = de32d - g.kappa_t * sat_sign(s_t, g.boundary_px)
+            v_ff = abs(d23 * c2sq / (g.alpha_e * sin_a) * u_ff) if sin_a != 0.0 else math.inf
+            v_ok = max(-g.v_max, min(g.v_max, v)) * min(1.0, 2.0 * g.v_max / max(v_ff, 1e-12)) if v else 0.0
             v_ok = self._slew(v_ok)  # accel_max: the w below decouples the v the robot will get
             return v_ok, c1sq * u_c / g.alpha_e + sin_a * v_ok / d23, "decoupling", e23d, e32d
         w = (c1sq * u_c - c2sq * u_t) / g.alpha_e
@@ -462,5 +467,11 @@ class EpipolarSMC:
                 v *= max(0.0, 1.0 - err / g.turn_first_deg)
         else:
             e_rot, mode = m.e22ar, "depth_e22ar"
-        w = -g.k_w * sat_sign(e_rot, g.boundary_px) if math.isfinite(e_rot) else 0.0
+        k_w = g.k_w
+        if mode == "depth_e21" and g.turn_rate > 0.0 and math.isfinite(xi21):
+            # Gains.turn_rate: the heading error's own pace, not a fixed k_w (a turn of 90 deg at
+            # 0.1 rad/s is 16 s); the error from the angles of e21 and e31, not their linearisation
+            err = abs(math.atan(m.e21 / g.alpha_e) - math.atan(self._e31 / g.alpha_e))
+            k_w = max(k_w, g.turn_rate * err)
+        w = -k_w * sat_sign(e_rot, g.boundary_px) if math.isfinite(e_rot) else 0.0
         return v, w, mode
