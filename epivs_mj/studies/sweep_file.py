@@ -84,6 +84,7 @@ class RandomStarts:
             z = float(rng.uniform(*self.z))
             off = float(rng.uniform(*self.heading_off_deg))
             phi = math.degrees(math.atan2(x, -z)) + off
+            phi = phi - 360.0 * math.ceil((phi - 180.0) / 360.0)  # into (-180, 180]
             out.append((round(x, 4), round(z, 4), round(phi, 3)))
         return out
 
