@@ -121,3 +121,19 @@ def test_a_rendered_turn_with_the_patterns_hidden_ends_target_not_found(tmp_path
     import json
 
     assert json.load(open(tmp_path / "metrics.json"))["stop_reason"] == "target_not_found"
+
+
+def test_a_search_that_leaves_too_little_time_says_so(tmp_path):
+    """duration_s = T_s + 8 (the paper's margin) with a start facing away: the search takes
+    several seconds before step 1's T_s starts, and the run says, in metrics.json's notes, which
+    duration_s would have left T_s + 8 (a MuJoCo robot at 10 Hz with 0.1 s of latency, facing
+    160 deg away, timed out 0.05 cm out at 24 s and converged at 30 s); with that duration
+    there is no note."""
+    m = loop.run(ideal(180.0, duration_s=24.0), tmp_path / "short")
+    assert m["search_s"] > 2.0
+    note = [n for n in m["notes"] if "search turn took" in n]
+    assert len(note) == 1 and "\n" not in note[0]
+    need = math.ceil(m["search_s"] + 16.0 + 8.0)
+    assert f"duration_s >= {need} s" in note[0]
+    m = loop.run(ideal(180.0, duration_s=float(need)), tmp_path / "enough")
+    assert m["converged"] and not [n for n in m["notes"] if "search turn took" in n]

@@ -41,7 +41,7 @@ from epivs_mj.outputs import record
 from epivs_mj.route.course import course_of, log_columns
 from epivs_mj.route.teach import TeachError
 from epivs_mj.run.faults import Occlusion
-from epivs_mj.run.search import Search, searches
+from epivs_mj.run.search import Search, duration_note, searches
 from epivs_mj.run.state import RunState
 from epivs_mj.run.stats import Stats
 from epivs_mj.sensing.factory import make_sensing, render_worker_of
@@ -171,7 +171,7 @@ class Run:
                 plant.close()
         metrics = stats.metrics(scn, reason, message, time.perf_counter() - wall0)
         metrics["faults"] = self._faults()
-        metrics["notes"] = list(self._law.notes) if self._law is not None else []
+        metrics["notes"] = stats.notes + (list(self._law.notes) if self._law is not None else [])
         self.metrics = metrics
         record.write_json(self.out / "metrics.json", metrics)
         return metrics
@@ -246,6 +246,9 @@ class Run:
         run.course.begin(0, 0.0, e13, e31, reading)
         run.e13, run.e31, run.reading = e13, e31, reading
         run.t0 = stats.search_s = t  # after a search turn, the law's clock starts where it ended
+        note = duration_note(self.scn, t)
+        if note is not None:
+            stats.notes.append(note)
 
     def _period(self, run: RunState, plant: Plant, log: record.LogWriter,
                 stats: Stats) -> tuple[str, str] | None:

@@ -32,6 +32,22 @@ SEARCH_DEG_S = 30.0
 AHEAD_FRACTION = 0.0
 
 
+#: The time after T_s that a run is given for step 2 (s): the paper's margin (Fig. 8: T = 32 s
+#: in 40 s), which a user's duration_s = T_s + 8 keeps only without a search before the law.
+STEP2_MARGIN_S = 8.0
+
+
+def duration_note(scn: Scenario, t: float) -> str | None:
+    """A note when the search, ended at ``t`` (s), leaves less than ``controller.T_s`` plus
+    ``STEP2_MARGIN_S`` of ``duration_s`` for the law: step 1's T counts from the search's end."""
+    need = t + scn.controller.T_s + STEP2_MARGIN_S
+    if t <= 0.0 or scn.duration_s >= need:
+        return None
+    return (f"at t = {t:.1f} s: the search turn took {t:.1f} s and step 1's T_s = "
+            f"{scn.controller.T_s:g} s counts from its end: duration_s = {scn.duration_s:g} s leaves "
+            f"{scn.duration_s - t:.1f} s for both steps; give duration_s >= {math.ceil(need):.0f} s")
+
+
 def searches(scn: Scenario) -> bool:
     """Whether a start that does not see the target searches for it: ``controller.search``, on a
     single target (a route's keys are taught from where it starts)."""

@@ -27,6 +27,7 @@ class Stats:
         self.e13 = self.e31 = math.nan
         self.t_step2: float | None = None
         self.search_s = 0.0  # when the law started: the end of a search turn (run.search), else 0
+        self.notes: list[str] = []  # the run's one-line notes beside the law's (metrics.json)
         self.t_e22ar: float | None = None
         self.path = self.reverse = 0.0
         self._last_pose: Pose | None = None
