@@ -43,7 +43,7 @@ def duration_note(scn: Scenario, t: float) -> str | None:
     need = t + scn.controller.T_s + STEP2_MARGIN_S
     if t <= 0.0 or scn.duration_s >= need:
         return None
-    return (f"at t = {t:.1f} s: the search turn took {t:.1f} s and step 1's T_s = "
+    return (f"the search turn took {t:.1f} s, and step 1's T_s = "
             f"{scn.controller.T_s:g} s counts from its end: duration_s = {scn.duration_s:g} s leaves "
             f"{scn.duration_s - t:.1f} s for both steps; give duration_s >= {math.ceil(need):.0f} s")
 
