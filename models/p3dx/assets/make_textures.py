@@ -14,7 +14,6 @@ latter). Needs numpy and opencv.
 from __future__ import annotations
 
 import math
-import re
 import sys
 from pathlib import Path
 
@@ -25,6 +24,9 @@ HERE = Path(__file__).resolve().parent
 sys.path.insert(0, str(HERE.parents[2]))
 
 from epivs_mj.world import patterns  # noqa: E402
+
+sys.path.insert(0, str(HERE))
+from scene_blocks import write_blocks  # noqa: E402
 
 #: Texels per square side.
 TEXELS = 16
@@ -101,17 +103,11 @@ def walls_xml() -> str:
 def write_scene(path: Path | None = None, layout: patterns.Layout = patterns.LAB) -> None:
     """Rewrite the generated blocks of a scene (scene.xml for the lab) from ``layout``."""
     path = path or HERE.parent / SCENE[layout.name]
-    text = path.read_text()
     assets, bodies = zip(*(board_xml(b, PREFIX[layout.name]) for b in layout.boards), strict=True)
     blocks = [("assets", "".join(assets)), ("boards", "".join(bodies))]
     if layout.name == "route":
         blocks.append(("walls", walls_xml()))
-    for tag, block in blocks:
-        pat = re.compile(rf"(<!-- {tag}:begin[^>]*-->\n).*?[ \t]*(<!-- {tag}:end -->)", re.S)
-        text, n = pat.subn(lambda m, blk=block: m.group(1) + blk + "    " + m.group(2), text)
-        assert n == 1, f"markers {tag}:begin / {tag}:end not found in {path}"
-    path.write_text(text)
-    print(path)
+    write_blocks(path, blocks)
 
 
 def main() -> None:

@@ -16,7 +16,7 @@ of ``../../scene_gallery.xml``.
 from __future__ import annotations
 
 import math
-import re
+import sys
 from collections.abc import Callable
 from pathlib import Path
 from typing import NamedTuple
@@ -25,6 +25,9 @@ import cv2
 import numpy as np
 
 HERE = Path(__file__).resolve().parent
+sys.path.insert(0, str(HERE.parent))
+from scene_blocks import write_blocks  # noqa: E402
+
 SCENE = HERE.parents[1] / "scene_gallery.xml"
 
 # --- the room (MuJoCo frame: the target camera at the origin looking along +X) -----------------
@@ -532,13 +535,7 @@ def surfaces_xml() -> str:
 
 
 def write_scene(path: Path = SCENE) -> None:
-    text = path.read_text()
-    for tag, block in (("assets", assets_xml()), ("walls", walls_xml()), ("surfaces", surfaces_xml())):
-        pat = re.compile(rf"(<!-- {tag}:begin[^>]*-->\n).*?[ \t]*(<!-- {tag}:end -->)", re.S)
-        text, n = pat.subn(lambda m, blk=block: m.group(1) + blk + "    " + m.group(2), text)
-        assert n == 1, f"markers {tag}:begin / {tag}:end not found in {path}"
-    path.write_text(text)
-    print(path)
+    write_blocks(path, (("assets", assets_xml()), ("walls", walls_xml()), ("surfaces", surfaces_xml())))
 
 
 def main() -> None:
