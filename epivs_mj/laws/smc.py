@@ -274,7 +274,8 @@ class EpipolarSMC:
         u_c = de23d - g.kappa_c * sat_sign(s_c, g.boundary_px) - g.lambda_c * s_c
         u_t = de32d - g.kappa_t * sat_sign(s_t, g.boundary_px) - g.lambda_t * s_t
         sin_a = math.sin(a)
-        v = -d23 * c2sq / (g.alpha_e * sin_a) * u_t if sin_a != 0.0 else math.copysign(math.inf, u_t)
+        gain = -d23 * c2sq / (g.alpha_e * sin_a) if sin_a != 0.0 else math.inf  # (15): v per u_t
+        v = gain * u_t if sin_a != 0.0 else math.copysign(math.inf, u_t)
         if g.governor:
             # The governed clock runs as fast as the robot can follow the references: at full speed
             # while e32 is within the boundary layer of its reference, else v_max over the v that
@@ -308,7 +309,7 @@ class EpipolarSMC:
             # from the singularity drives at v_max to catch up (scaled by the whole v, the lag
             # itself made it crawl).
             u_ff = de32d - g.kappa_t * sat_sign(s_t, g.boundary_px)
-            v_ff = abs(d23 * c2sq / (g.alpha_e * sin_a) * u_ff) if sin_a != 0.0 else math.inf
+            v_ff = abs(gain * u_ff) if sin_a != 0.0 else math.inf
             v_ok = max(-g.v_max, min(g.v_max, v)) * min(1.0, 2.0 * g.v_max / max(v_ff, 1e-12)) if v else 0.0
             v_ok = self._slew(v_ok)  # accel_max: the w below decouples the v the robot will get
             return v_ok, c1sq * u_c / g.alpha_e + sin_a * v_ok / d23, "decoupling", e23d, e32d
