@@ -15,6 +15,7 @@ from epivs_mj import cli
 from epivs_mj.config.scenario import load
 from epivs_mj.geometry import Camera, Pose
 from epivs_mj.laws.smc import EpipolarSMC
+from epivs_mj.outputs import video as video_module
 from epivs_mj.outputs.frame_layout import (
     FRAME_SIZE,
     INSET_H,
@@ -25,9 +26,10 @@ from epivs_mj.outputs.frame_layout import (
     STRIP_H,
 )
 from epivs_mj.outputs.frame_text import label, line_height, text_width, wrap
+from epivs_mj.outputs.record import WriteError
 from epivs_mj.outputs.status_strip import STRIP_PAD, STRIP_TEXT_W, strip_lines
 from epivs_mj.outputs.top_view import View, draw_inset, fit_view, inset_map, top_px
-from epivs_mj.outputs.video import RunVideo
+from epivs_mj.outputs.video import RunVideo, VideoWriter
 from epivs_mj.run import loop
 from epivs_mj.sensing.reading import Reading
 
@@ -148,6 +150,30 @@ def test_a_run_without_a_period_leaves_no_video(tmp_path):
                    "--video", "--quiet", "--no-plots"])
     assert rc == cli.EXIT_BAD_INPUT  # too_few_features at the start: no control period ran
     assert not (out / "video.mp4").exists() and not list(out.glob("*.mp4"))
+
+
+def test_the_video_stops_before_it_takes_the_room_the_log_needs(tmp_path, monkeypatch):
+    """Below RESERVE_BYTES of free space the writer stops ffmpeg at once and fails as a full disk:
+    no file, no part file, one WriteError naming video.mp4 (the log keeps its room)."""
+    real, frames = video_module.shutil.disk_usage, []
+
+    def usage(path):
+        got = real(path)
+        free = got.free if len(frames) < 5 else video_module.RESERVE_BYTES - 1
+        return got._replace(free=free)
+
+    monkeypatch.setattr(video_module.shutil, "disk_usage", usage)
+    writer = VideoWriter(tmp_path / "video.mp4", 10)
+    frame = np.zeros((64, 64, 3), np.uint8)
+    for i in range(9):
+        writer.add(frame + i)
+        frames.append(i)
+    assert writer.frames == 5
+    assert not list(tmp_path.iterdir())  # the part file is gone at once, not at close
+    with pytest.raises(WriteError) as err:
+        writer.close()
+    assert str(err.value) == f"cannot write {tmp_path / 'video.mp4'}: No space left on device"
+    assert writer.close() == 5  # told once
 
 
 def test_video_fps_must_be_positive(tmp_path, capsys):

@@ -181,6 +181,7 @@ def test_a_disk_that_fills_during_the_plots_keeps_the_exit_code(tmp_path, tmpfs,
 
 
 def test_a_video_that_fills_the_disk_is_named_and_the_run_converges(tmp_path, tmpfs):
+    """300 kB: the video meets its 1 MiB reserve (at its first frame), never the log's last bytes."""
     rc, lines, left = _in_tmpfs(tmp_path, "size=300k", "run", DIRECT, "--quiet", "--video", *VIDEO_SET)
     _one_line_each(lines)
     assert rc == 0

@@ -29,6 +29,12 @@ the run ends, so ``video.mp4`` is always a finished file; a run that ended befor
 control period leaves none. A video that cannot be written (a full disk: ffmpeg fails) is no
 file at all, and ``close`` raises ``record.WriteError`` naming it and ffmpeg's reason.
 
+The video never takes the room the run's own record needs: before each frame the writer reads the
+free space of its folder, and below ``RESERVE_BYTES`` (1 MiB) it stops ffmpeg, removes the part
+file and fails as a full disk (``ENOSPC``). Without that, the encoder and ``log.csv`` raced for a
+disk's last bytes, and which lost (the video: the run converges; the log: ``write_failed``) hung
+on how fast ffmpeg ran beside the loop.
+
 The panels are drawn by ``onboard_panel``, ``tracking_panel`` and ``top_view``, the strip by
 ``status_strip``, all text by ``frame_text``; ``frame_layout`` holds the sizes and colours. This
 module composes the frames and writes them.
@@ -38,6 +44,7 @@ from __future__ import annotations
 
 import errno
 import os
+import shutil
 import subprocess
 import threading
 from fractions import Fraction
@@ -56,6 +63,8 @@ from epivs_mj.outputs.tracking_panel import CAMERA, tracking_panel
 #: Reasons ffmpeg may give for a file it could not write, as ``os.strerror`` words them.
 _WRITE_ERRNOS = (errno.ENOSPC, errno.EDQUOT, errno.EIO, errno.EROFS, errno.EACCES, errno.ENOENT,
                  errno.EFBIG)
+#: Free bytes the video leaves on its disk for the run's log, metrics and plots.
+RESERVE_BYTES = 1 << 20
 
 
 class VideoWriter:
@@ -65,6 +74,8 @@ class VideoWriter:
     ``path`` on ``close``. No frame, no file (an older file at ``path`` is removed at once). When
     ffmpeg fails (a full disk), the frames after are dropped, the part file is removed and
     ``close`` raises ``WriteError``: never a torn ``path``, never ffmpeg's own lines on stderr.
+    Below ``RESERVE_BYTES`` of free space it stops as a full disk would, before the run's record
+    meets one.
     """
 
     def __init__(self, path: Path | str, fps: float):
@@ -100,6 +111,9 @@ class VideoWriter:
     def add(self, frame: np.ndarray) -> None:
         if self.failed is not None:
             return
+        if self._short_of_room():
+            self._stop()
+            return
         try:
             if self._p is None:
                 self._start(frame)
@@ -108,6 +122,27 @@ class VideoWriter:
             self._finish(exc)
             return
         self.frames += 1
+
+    def _short_of_room(self) -> bool:
+        try:
+            return shutil.disk_usage(self.part.parent).free < RESERVE_BYTES
+        except OSError:  # the folder gone: ffmpeg's own failure names it
+            return False
+
+    def _stop(self) -> None:
+        """Kill ffmpeg, remove the part file and fail as a full disk (``RESERVE_BYTES``)."""
+        p, self._p = self._p, None
+        if p is not None:
+            p.kill()
+            p.wait()
+            self._reader.join()
+            for pipe in (p.stdin, p.stderr):
+                try:
+                    pipe.close()
+                except OSError:
+                    pass
+        self.part.unlink(missing_ok=True)
+        self.failed = WriteError(errno.ENOSPC, os.strerror(errno.ENOSPC), str(self.path))
 
     def _finish(self, exc: OSError | None = None) -> None:
         """Wait for ffmpeg; rename the part file, or remove it and set ``failed`` when ffmpeg (or
