@@ -61,7 +61,8 @@ def machine() -> dict[str, Any]:
     import importlib.metadata as md
 
     versions = {}
-    for pkg in ("epivs-mj", "mujoco", "numpy", "opencv-contrib-python-headless", "matplotlib", "dask", "distributed"):
+    for pkg in ("epivs-mj", "mujoco", "numpy", "opencv-contrib-python-headless", "matplotlib", "dask",
+                "distributed"):
         try:
             versions[pkg] = md.version(pkg)
         except md.PackageNotFoundError:
