@@ -130,15 +130,13 @@ def test_features_report_only_for_a_sweep_over_features_or_scene(tmp_path):
     assert features_report.varies(load_sweep(sweep))
 
 
-def test_features_study_loads_with_five_conditions_and_four_starts():
+def test_features_study_loads_with_seven_conditions_and_four_starts():
     sw = load_sweep(FEATURES)
-    assert [c.name for c in sw.conditions] == ["lab coded", "lab orb", "lab sift", "gallery orb",
-                                               "gallery sift"]
-    assert len(sw.starts) == 4 and len(sw.condition_list()) * len(sw.start_list()) == 20
+    names = ["lab coded", "lab orb", "lab sift", "lab akaze", "gallery orb", "gallery sift", "gallery akaze"]
+    assert [c.name for c in sw.conditions] == names
+    assert len(sw.starts) == 4 and len(sw.condition_list()) * len(sw.start_list()) == 28
     assert features_report.varies(sw) and not camera_report.varies(sw)
     scenes = {c.name: c.sets.get("scene", "lab") for c in sw.conditions}
     feats = {c.name: c.sets["vision.features"] for c in sw.conditions}
-    assert scenes == {"lab coded": "lab", "lab orb": "lab", "lab sift": "lab",
-                      "gallery orb": "gallery", "gallery sift": "gallery"}
-    assert feats == {"lab coded": "coded", "lab orb": "orb", "lab sift": "sift",
-                     "gallery orb": "orb", "gallery sift": "sift"}
+    assert scenes == {n: n.split()[0] for n in names}
+    assert feats == {n: n.split()[1] for n in names}

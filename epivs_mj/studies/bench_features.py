@@ -15,7 +15,8 @@ from typing import Any
 from epivs_mj.studies.bench_setup import median
 
 #: (scene, features) pairs timed; the coded corners need the lab's codes.
-FRONTS = (("lab", "coded"), ("lab", "sift"), ("lab", "orb"), ("gallery", "sift"), ("gallery", "orb"))
+FRONTS = (("lab", "coded"), ("lab", "sift"), ("lab", "orb"), ("lab", "akaze"), ("gallery", "sift"),
+          ("gallery", "orb"), ("gallery", "akaze"))
 
 
 def _frames(scene: str, n: int) -> tuple[Any, list]:
