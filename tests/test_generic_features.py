@@ -11,13 +11,14 @@ from __future__ import annotations
 
 import math
 
+import cv2
 import numpy as np
 import pytest
 
 from epivs_mj.geometry import TARGET, Camera, Pose, epipole, fundamental_from_poses
 from epivs_mj.vision.detection import centred, gray
 from epivs_mj.vision.fundamental import pair_epipoles, sampson_errors
-from epivs_mj.vision.generic import FRESH, GenericTracker
+from epivs_mj.vision.generic import FRESH, GenericTracker, opponent
 from epivs_mj.vision.keypoints import (
     KINDS,
     FeatureParams,
@@ -26,6 +27,7 @@ from epivs_mj.vision.keypoints import (
     detect,
     detect_orb,
     detect_sift,
+    distances,
     match,
 )
 
@@ -189,3 +191,29 @@ def test_detectors_on_texture(renders):
     assert len(s) > 300 and s.desc.shape == (len(s), 128) and s.desc.dtype == np.float32
     assert len(o) > 300 and o.desc.shape == (len(o), 32) and o.desc.dtype == np.uint8
     assert math.isfinite(float(s.pts.sum()))
+
+
+@pytest.mark.parametrize("kind", [k for k in KINDS if available(k)])
+def test_opponent_descriptors_tell_apart_what_the_luma_cannot(kind):
+    """vision.descriptors = "opponent": one texture in two colours of the same luma gives the same
+    grey descriptors, and opponent descriptors (luma, then R - G and R + G - 2B) that differ; the
+    luma third is the grey descriptor, the keypoints are the same."""
+    rng = np.random.default_rng(3)
+    tex = cv2.resize(rng.random((24, 32)), (160, 120), interpolation=cv2.INTER_CUBIC).clip(0, 1)
+    left, right = np.array([200.0, 50.0, 100.0]), np.array([0.0, 150.0, 110.0])  # luma 100.6 both
+    img = np.concatenate([tex[..., None] * left, tex[..., None] * right], axis=1).astype(np.uint8)
+    img = cv2.copyMakeBorder(img, 40, 40, 40, 40, cv2.BORDER_CONSTANT, value=0)
+    grey_fp = defaults(kind)
+    opp_fp = opponent(grey_fp, True)
+    g, o = detect(img, grey_fp), detect(img, opp_fp)
+    assert np.array_equal(g.pts, o.pts) and len(g) >= 10
+    assert o.desc.shape == (len(g), opp_fp.width) and opp_fp.width == 3 * grey_fp.width
+    assert np.array_equal(o.desc[:, :grey_fp.width], g.desc)
+    half = g.pts[:, 0] < 40 + 160
+    pairs = [(i, j) for i in np.flatnonzero(half) for j in np.flatnonzero(~half)
+             if np.linalg.norm(g.pts[j] - g.pts[i] - (160, 0)) < 0.5]  # the same texture point
+    assert len(pairs) >= 5
+    a, b = (np.array(v) for v in zip(*pairs, strict=True))
+    d_grey = distances(g.desc[a], g.desc[b], grey_fp.binary)
+    d_opp = distances(o.desc[a], o.desc[b], grey_fp.binary)
+    assert np.median(d_opp) > 3 * max(np.median(d_grey), 1.0), (d_grey, d_opp)

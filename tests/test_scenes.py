@@ -48,6 +48,7 @@ def test_a_room_path_is_taken_relative_to_the_scenario_file(tmp_path):
     (['scene="gallery"', 'sensing="points"', 'points.cloud="patterns"'], "points.cloud: 'patterns' "
      "are the corners of coded boards; 'gallery' has none"),
     (['vision.features="akaze"'], "vision.features: 'akaze' is not in this OpenCV"),
+    (['vision.descriptors="opponent"'], "vision.descriptors: 'opponent' describes generic features"),
 ])
 def test_what_cannot_run_in_a_scene_is_one_line(scenario, override, words):
     from epivs_mj.vision.keypoints import available

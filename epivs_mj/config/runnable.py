@@ -150,6 +150,10 @@ def _check_scene(scn: Scenario, where: str) -> None:
         raise ScenarioError(f"{where}: vision.features: 'coded' needs a scene with coded boards "
                             f"(lab or route), not {shown(repr(scn.scene))}; use orb, akaze, sift or "
                             "auto")
+    if feats == "coded" and scn.vision.descriptors != "grey":
+        raise ScenarioError(f"{where}: vision.descriptors: {scn.vision.descriptors!r} describes "
+                            "generic features (orb, akaze, sift); the coded corners are identified "
+                            "by their codes (set vision.features)")
     if feats != "coded" and scn.sensing == "rendered" and scn.controller.law == "pbvs":
         raise ScenarioError(f"{where}: controller.law: pbvs measures its pose by PnP on the coded "
                             f"corners; vision.features = {feats!r} has no 3D points")

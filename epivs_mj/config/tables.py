@@ -142,6 +142,11 @@ class VisionSpec:
                        "epivs_mj.vision.generic) or auto (coded where the scene has coded boards, "
                        "lab and route; sift otherwise, the one that measured best)",
                        choices=("auto", "coded", *GENERIC_FEATURES))
+    descriptors: str = _f("grey", "what generic features (orb, akaze, sift) are described on: grey "
+                          "(the luma, as OpenCV's detectors are made) or opponent (the luma and two "
+                          "opponent colour channels, R - G and R + G - 2B, one descriptor each, "
+                          "joined: van de Sande et al., TPAMI 2010; three times the cost). They are "
+                          "detected on the luma either way", choices=("grey", "opponent"))
     estimator: str = _f("auto", "epipole estimator: magsac (MAGSAC++), ransac or lmeds (robust, "
                         "the inliers refitted by the 8-point algorithm and refined to the least "
                         "Sampson error), 8point (the paper's plain algorithm on every "

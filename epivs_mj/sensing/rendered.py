@@ -78,7 +78,7 @@ def params_of(scn: Scenario) -> VisionParams:
     return VisionParams(lk_window_px=v.lk_window_px, lk_levels=v.lk_levels,
                         lk_iterations=v.lk_iterations, lk_eps_px=v.lk_eps_px,
                         lk_predict=v.lk_predict, fb_max_px=v.fb_max_px,
-                        redetect_every=v.redetect_every, layout=scn.scene)
+                        redetect_every=v.redetect_every, layout=scn.scene, descriptors=v.descriptors)
 
 
 def no_parallax_px(scn: Scenario) -> float:

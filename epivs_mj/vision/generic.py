@@ -16,7 +16,7 @@ No randomness: OpenCV's generator is seeded before each MAGSAC call (same images
 
 from __future__ import annotations
 
-from dataclasses import dataclass
+from dataclasses import dataclass, replace
 
 import cv2
 import numpy as np
@@ -49,6 +49,15 @@ class GenericParams:
     seed: int = 0  # of cv2.setRNGSeed before each MAGSAC call
 
 
+def opponent(fp: FeatureParams, on: bool) -> FeatureParams:
+    """``fp`` described on the opponent colour channels too (``on``): its identity distance
+    scaled by sqrt(3) for SIFT's L2 over three joined descriptors, by 3 for Hamming bits."""
+    if not on:
+        return fp
+    scale = 3.0 if fp.binary else 3.0 ** 0.5
+    return replace(fp, opponent=True, identity_max=fp.identity_max * scale)
+
+
 def _grey(img: np.ndarray) -> np.ndarray:
     return img if img.ndim == 2 else gray(img)
 
@@ -64,7 +73,7 @@ class GenericTracker:
     def __init__(self, kind: str = "sift", params: VisionParams = DEFAULT_PARAMS,
                  features: FeatureParams | None = None, settings: GenericParams = GenericParams()):
         self.prm = params
-        self.fp = features or kp.defaults(kind)
+        self.fp = features or opponent(kp.defaults(kind), params.descriptors == "opponent")
         if self.fp.kind != kind:
             raise ValueError(f"features are for {self.fp.kind!r}, the tracker for {kind!r}")
         self.cfg = settings
@@ -74,6 +83,7 @@ class GenericTracker:
         self.flow = np.zeros((0, 2), np.float32)
         self._kps: list = []  # each track's keypoint (size, angle, octave) for describe_at
         self._gray: np.ndarray | None = None
+        self._img: np.ndarray | None = None  # the frame as given (RGB: its colour for descriptors)
         self._next = FRESH
         self._frame = 0
         self._since = 0
@@ -101,7 +111,7 @@ class GenericTracker:
 
     def take_target(self, img: np.ndarray) -> int:
         """Detect and describe the target image I3; its features become ids 0..M-1. Returns M."""
-        self.target = kp.detect(_grey(img), self.fp)
+        self.target = kp.detect(img, self.fp)
         return len(self.target)
 
     def _fresh(self, n: int) -> np.ndarray:
@@ -153,7 +163,7 @@ class GenericTracker:
     def start(self, img: np.ndarray) -> None:
         """Detect and describe I1, identify its features against I3; the tracks start on all."""
         g = _grey(img)
-        f = kp.detect(g, self.fp)
+        f = kp.detect(img, self.fp)
         ids, _ = self._identify(f)
         order = np.argsort(ids < 0, kind="stable")  # the I3 holders first, else detector order
         sel = order[kp.thinned(f.pts[order], np.empty((0, 2)), self.cfg.min_distance_px,
@@ -161,14 +171,14 @@ class GenericTracker:
         f, ids = f.take(sel), ids[sel]
         ids[ids < 0] = self._fresh(int((ids < 0).sum()))
         self._set(ids, f.pts, list(f.kps))
-        self._gray, self._frame, self._since = g, 0, 0
+        self._gray, self._img, self._frame, self._since = g, img, 0, 0
 
     def retarget(self, img: np.ndarray) -> int:
         """A new target image I3: detect and describe it, and identify the current tracks (described
         where they are now) against it; their ids change (I3 ids or fresh ones). Returns M."""
         n = self.take_target(img)
         if len(self.ids) and self._gray is not None:
-            desc, ok = kp.describe_at(self._gray, tuple(self._kps), self.pts, self.fp)
+            desc, ok = kp.describe_at(self._img, tuple(self._kps), self.pts, self.fp)
             f = Features(self.pts.astype(np.float64), desc, tuple(self._kps))
             ids = np.full(len(f), -1)
             got, _ = self._identify(f.take(ok))
@@ -206,7 +216,7 @@ class GenericTracker:
         self.ids, self.pts, self.flow = self.ids[keep], self.pts[keep], self.flow[keep]
         self._kps = [k for k, y in zip(self._kps, keep, strict=True) if y]
 
-    def _check_identity(self, g: np.ndarray) -> None:
+    def _check_identity(self, img: np.ndarray) -> None:
         """Describe the I3 holders where they are and drop those whose descriptor is farther than
         ``identity_max`` from their I3 feature's: every ``redetect_every`` frames, halfway
         between re-detections (one ``compute`` builds SIFT's or AKAZE's whole scale space, 40-60 ms
@@ -217,7 +227,7 @@ class GenericTracker:
         sel = np.flatnonzero(self.ids < FRESH)
         if not len(sel) or not len(self.target):
             return
-        desc, ok = kp.describe_at(g, tuple(self._kps[i] for i in sel), self.pts[sel], self.fp)
+        desc, ok = kp.describe_at(img, tuple(self._kps[i] for i in sel), self.pts[sel], self.fp)
         d = kp.distances(desc, self.target.desc[self.ids[sel]], self.fp.binary)
         bad = sel[ok & (d > self.fp.identity_max)]
         keep = np.ones(len(self.ids), dtype=bool)
@@ -225,12 +235,12 @@ class GenericTracker:
         self.dropped_id += len(bad)
         self._keep(keep)
 
-    def _redetect(self, g: np.ndarray) -> None:
+    def _redetect(self, img: np.ndarray) -> None:
         """Detect anew: renew the keypoints of the tracks that a detection sits on, check the I3
         holders with a joint MAGSAC F (outliers dropped), and add the detections where no track is
         (their I3 id, where they match one that no track holds, or a fresh id)."""
         cfg = self.cfg
-        f = kp.detect(g, self.fp)
+        f = kp.detect(img, self.fp)
         far = np.ones(len(f), dtype=bool)
         if len(self.ids) and len(f):
             d, j = Tree(self.pts).query(f.pts, k=1)
@@ -248,7 +258,7 @@ class GenericTracker:
         self._keep(keep)
         order = np.argsort(ids < 0, kind="stable")  # new I3 holders first
         room = max(int((ids >= 0).sum()), cfg.max_tracks - len(self.ids))  # holders always enter
-        sel = order[kp.thinned(new.pts[order], self.pts, cfg.min_distance_px, room, g.shape)]
+        sel = order[kp.thinned(new.pts[order], self.pts, cfg.min_distance_px, room, img.shape[:2])]
         new, ids = new.take(sel), ids[sel]
         ids[ids < 0] = self._fresh(int((ids < 0).sum()))
         moved = np.median(self.flow, axis=0) if len(self.flow) else np.zeros(2)
@@ -267,9 +277,9 @@ class GenericTracker:
             self._keep(good)
         self._frame += 1
         self._since += 1
-        self._check_identity(g)
+        self._check_identity(img)
         lost = n0 - len(self.ids) > self.cfg.lost_fraction * max(n0, 1)
         if self._since >= self.prm.redetect_every or lost or self._gray is None:
             self._since = 0
-            self._redetect(g)
-        self._gray = g
+            self._redetect(img)
+        self._gray, self._img = g, img

@@ -24,6 +24,8 @@ from typing import NamedTuple
 import cv2
 import numpy as np
 
+from epivs_mj.vision.detection import gray
+
 KINDS = ("orb", "akaze", "sift")
 
 
@@ -47,6 +49,13 @@ class FeatureParams:
     cross_check: bool = False  # keep only mutual best matches
     identity_max: float = 280.0  # a descriptor this far from its I3 feature's is another feature
     snap: bool = True  # a track moves onto its re-detection (detector more precise than LK drift)
+    opponent: bool = False  # described on the luma and two opponent colour channels, joined
+
+    @property
+    def width(self) -> int:
+        """Descriptor length: bytes (binary) or floats (SIFT)."""
+        one = 128 if self.kind == "sift" else 32 if self.kind == "orb" else 61
+        return one * (3 if self.opponent else 1)
 
     @property
     def binary(self) -> bool:
@@ -72,9 +81,8 @@ class Features(NamedTuple):
 
     @staticmethod
     def empty(prm: FeatureParams) -> Features:
-        width = 128 if prm.kind == "sift" else 32 if prm.kind == "orb" else 61
         dtype = np.float32 if prm.kind == "sift" else np.uint8
-        return Features(np.empty((0, 2)), np.empty((0, width), dtype), ())
+        return Features(np.empty((0, 2)), np.empty((0, prm.width), dtype), ())
 
 
 def _akaze_module():
@@ -110,16 +118,40 @@ def _detector(prm: FeatureParams):
     raise ValueError(f"unknown detector kind {prm.kind!r}: one of {', '.join(KINDS)}")
 
 
-def _features(g: np.ndarray, prm: FeatureParams, mask: np.ndarray | None) -> Features:
-    """Detect, make upright where asked, describe, and refine (``subpix_half``)."""
+def _channels(img: np.ndarray, opponent: bool) -> list[np.ndarray]:
+    """The uint8 images that features are described on: the luma, and where ``opponent`` (and
+    ``img`` is RGB) the opponent channels (R - G) / 2 and (R + G - 2B) / 4, offset to mid-grey."""
+    g = img if img.ndim == 2 else gray(img)
+    if not opponent or img.ndim == 2:
+        return [g]
+    r, gr, b = (img[..., i].astype(np.int16) for i in range(3))
+    o1 = np.clip((r - gr) // 2 + 128, 0, 255).astype(np.uint8)
+    o2 = np.clip((r + gr - 2 * b) // 4 + 128, 0, 255).astype(np.uint8)
+    return [g, o1, o2]
+
+
+def _describe(det, chans: list[np.ndarray], kps) -> tuple[tuple, np.ndarray | None]:
+    """Keypoints kept and their descriptors on each channel, joined (the luma's drops the border
+    ones; the others describe exactly those)."""
+    kps, desc = det.compute(chans[0], kps)
+    if desc is None or len(chans) == 1 or not len(kps):
+        return kps, desc
+    more = [det.compute(c, kps)[1] for c in chans[1:]]
+    return kps, np.hstack([desc, *more])
+
+
+def _features(img: np.ndarray, prm: FeatureParams, mask: np.ndarray | None) -> Features:
+    """Detect (on the luma), make upright where asked, describe, and refine (``subpix_half``)."""
     det = _detector(prm)
+    chans = _channels(img, prm.opponent)
+    g = chans[0]
     kps = det.detect(g, mask)
     if prm.max_features and len(kps) > prm.max_features:  # the strongest, ties by position
         kps = sorted(kps, key=lambda k: (-k.response, k.pt[1], k.pt[0]))[:prm.max_features]
     if prm.upright and prm.kind != "akaze":  # AKAZE's upright descriptor ignores the angle
         for k in kps:
             k.angle = 0.0
-    kps, desc = det.compute(g, kps) if len(kps) else ((), None)
+    kps, desc = _describe(det, chans, kps) if len(kps) else ((), None)
     if desc is None or not len(kps):
         return Features.empty(prm)
     pts = np.array([k.pt for k in kps], dtype=np.float64).reshape(-1, 2)
@@ -147,7 +179,8 @@ def detect_sift(g: np.ndarray, prm: FeatureParams) -> Features:
 
 
 def detect(g: np.ndarray, prm: FeatureParams, mask: np.ndarray | None = None) -> Features:
-    """The features of ``prm.kind`` of a uint8 grey image, where ``mask`` (uint8, H x W) is not 0."""
+    """The features of ``prm.kind`` of a uint8 grey (or RGB: its luma, and its colour where
+    ``prm.opponent``) image, where ``mask`` (uint8, H x W) is not 0."""
     if prm.kind not in KINDS:
         raise ValueError(f"unknown detector kind {prm.kind!r}: one of {', '.join(KINDS)}")
     return _features(g, prm, mask)
@@ -156,14 +189,15 @@ def detect(g: np.ndarray, prm: FeatureParams, mask: np.ndarray | None = None) ->
 def describe_at(g: np.ndarray, kps: tuple, pts: np.ndarray,
                 prm: FeatureParams) -> tuple[np.ndarray, np.ndarray]:
     """Descriptors (N, D) of the keypoints ``kps`` (their size, angle and octave) moved to ``pts``
-    (N, 2), and which of them (N,) bool the detector could describe there (not at the border)."""
+    (N, 2), and which of them (N,) bool the detector could describe there (not at the border).
+    ``g`` is grey, or RGB (its luma, and its colour where ``prm.opponent``)."""
     n = len(pts)
-    out = np.zeros((n, Features.empty(prm).desc.shape[1]), Features.empty(prm).desc.dtype)
+    out = np.zeros((n, prm.width), Features.empty(prm).desc.dtype)
     if n == 0:
         return out, np.zeros(0, dtype=bool)
     moved = [cv2.KeyPoint(float(p[0]), float(p[1]), k.size, k.angle, k.response, k.octave, k.class_id)
              for k, p in zip(kps, pts, strict=True)]
-    got, desc = _detector(prm).compute(g, moved)
+    got, desc = _describe(_detector(prm), _channels(g, prm.opponent), moved)
     ok = np.zeros(n, dtype=bool)
     if desc is None or not len(got):
         return out, ok

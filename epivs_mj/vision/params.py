@@ -30,6 +30,7 @@ class VisionParams:
     redetect_unverified: int = 20  # and so is one that keeps more unverified tracks than this
     check_every: int = 0  # also identify every track again every this many frames (0: never)
     layout: str = "lab"  # the pattern layout whose codes identify corners (``layouts.layout``)
+    descriptors: str = "grey"  # generic features described on: grey, or opponent (colour) channels
 
 
 #: The default settings, the default argument of every function of the pipeline (frozen).
