@@ -145,7 +145,8 @@ class VisionSpec:
     descriptors: str = _f("grey", "what generic features (orb, akaze, sift) are described on: grey "
                           "(the luma, as OpenCV's detectors are made) or opponent (the luma and two "
                           "opponent colour channels, R - G and R + G - 2B, one descriptor each, "
-                          "joined: van de Sande et al., TPAMI 2010; three times the cost). They are "
+                          "joined: van de Sande et al., TPAMI 2010; about 2.4 times the vision cost "
+                          "of grey in the lab). They are "
                           "detected on the luma either way", choices=("grey", "opponent"))
     estimator: str = _f("auto", "epipole estimator: magsac (MAGSAC++), ransac or lmeds (robust, "
                         "the inliers refitted by the 8-point algorithm and refined to the least "
