@@ -18,7 +18,7 @@ import pytest
 from epivs_mj.geometry import TARGET, Camera, Pose, epipole, fundamental_from_poses
 from epivs_mj.vision.detection import centred, gray
 from epivs_mj.vision.fundamental import pair_epipoles, sampson_errors
-from epivs_mj.vision.generic import FRESH, GenericTracker, opponent
+from epivs_mj.vision.generic import FRESH, GenericParams, GenericTracker, opponent
 from epivs_mj.vision.keypoints import (
     KINDS,
     FeatureParams,
@@ -217,3 +217,31 @@ def test_opponent_descriptors_tell_apart_what_the_luma_cannot(kind):
     d_grey = distances(g.desc[a], g.desc[b], grey_fp.binary)
     d_opp = distances(o.desc[a], o.desc[b], grey_fp.binary)
     assert np.median(d_opp) > 3 * max(np.median(d_grey), 1.0), (d_grey, d_opp)
+
+
+def test_i1_pairs_are_relinked_by_descriptor_at_each_redetection(renders):
+    """``relink12``: the current tracks' keys (``tracks12``) are indices of I1's features
+    (``first12``), each held once, and the pairs agree with the analytic F of (C1, C2); without it
+    the pairs are by track id from the tracks I1 started."""
+    frames = renders["drive"]
+    tr = GenericTracker("sift")
+    tr.take_target(renders["target"])
+    tr.start(frames[0])
+    keys1, pts1 = tr.first12()
+    assert len(keys1) == len(tr.first) >= len(tr)
+    relinked = 0
+    for pose, img in zip(DRIVE[1:], frames[1:], strict=True):
+        tr.update(img)
+        keys, pts = tr.tracks12()
+        assert len(np.unique(keys)) == len(keys) >= 30 and keys.max() < len(keys1)
+        p = centred(pts1[keys], CAM.width, CAM.height)
+        q = centred(pts, CAM.width, CAM.height)
+        res = np.abs(sampson_errors(fundamental_from_poses(DRIVE[0], pose, CAM), p, q))
+        assert np.mean(res < 2.0) >= 0.95, np.percentile(res, [50, 95])
+        relinked += int(tr._since == 0)
+    assert relinked >= 2
+    old = GenericTracker("sift", settings=GenericParams(relink12=False))
+    old.take_target(renders["target"])
+    old.start(frames[0])
+    ids, pts = old.first12()
+    assert np.array_equal(ids, old.ids) and np.array_equal(pts, old.pts)

@@ -92,6 +92,19 @@ def features(name: str, coded: bool) -> str:
     return "coded" if coded else "sift"
 
 
+def descriptors(name: str, coded: bool) -> str:
+    """``vision.descriptors``: the name, or for "auto" opponent in a scene of coded boards
+    (``coded``: the lab, the route room), grey otherwise (docs/results/features.md). The boards'
+    squares repeat their grey pattern and differ by colour: in the lab without its codes 14 starts
+    on SIFT ended 13 converged and 14 within the goal, p95 1.86 cm, with the opponent channels,
+    against 9 and 11, p95 102.6 cm, on the luma. The gallery's textures gain nothing from colour:
+    with them its 14 starts under 0.5 px of noise stopped at p95 1.58 cm (0.61 on the luma), and
+    its route 6.81 cm from the last key (2.24 cm)."""
+    if name != AUTO:
+        return name
+    return "opponent" if coded else "grey"
+
+
 def no_parallax_px(value: float | str, noise_px: float) -> float:
     """``vision.no_parallax_px``: the homography residual (RMS px) below which a pair has no
     parallax: the number, or for "auto" max(``RENDERED_NO_PARALLAX_PX``, 2.5 ``camera.noise_px``):

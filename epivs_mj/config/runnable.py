@@ -150,7 +150,7 @@ def _check_scene(scn: Scenario, where: str) -> None:
         raise ScenarioError(f"{where}: vision.features: 'coded' needs a scene with coded boards "
                             f"(lab or route), not {shown(repr(scn.scene))}; use orb, akaze, sift or "
                             "auto")
-    if feats == "coded" and scn.vision.descriptors != "grey":
+    if feats == "coded" and scn.vision.descriptors not in ("grey", "auto"):
         raise ScenarioError(f"{where}: vision.descriptors: {scn.vision.descriptors!r} describes "
                             "generic features (orb, akaze, sift); the coded corners are identified "
                             "by their codes (set vision.features)")

@@ -68,7 +68,8 @@ __all__ = [
     "MAX_START_M", "PAPER_LAW", "REPLACED", "SCENES", "Becerra2008Spec", "CameraSpec",
     "ControllerSpec", "FaultsSpec", "GoalSpec", "LimitsSpec", "Mariottini2007Spec", "PbvsSpec",
     "PointsSpec", "RouteSpec", "Scenario", "ScenarioError", "SimSpec", "StartSpec", "VisionSpec",
-    "apply_override", "bounds_text", "check_runnable", "dumps", "estimator_of", "features_of",
+    "apply_override", "bounds_text", "check_runnable", "descriptors_of", "dumps", "estimator_of",
+    "features_of",
     "from_dict",
     "gains_of", "keys_markdown", "load", "schema_rows", "to_dict",
 ]
@@ -152,6 +153,12 @@ def features_of(scn: Scenario) -> str:
     """What the rendered images are matched by: ``vision.features``, "auto" resolved
     (``auto.features``)."""
     return auto.features(scn.vision.features, scn.scene in CODED_SCENES)
+
+
+def descriptors_of(scn: Scenario) -> str:
+    """What generic features are described on: ``vision.descriptors``, "auto" resolved
+    (``auto.descriptors``)."""
+    return auto.descriptors(scn.vision.descriptors, scn.scene in CODED_SCENES)
 
 
 # --- writing ------------------------------------------------------------------------------------

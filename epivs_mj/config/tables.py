@@ -142,12 +142,15 @@ class VisionSpec:
                        "epivs_mj.vision.generic) or auto (coded where the scene has coded boards, "
                        "lab and route; sift otherwise, the one that measured best)",
                        choices=("auto", "coded", *GENERIC_FEATURES))
-    descriptors: str = _f("grey", "what generic features (orb, akaze, sift) are described on: grey "
-                          "(the luma, as OpenCV's detectors are made) or opponent (the luma and two "
+    descriptors: str = _f("auto", "what generic features (orb, akaze, sift) are described on: grey "
+                          "(the luma, as OpenCV's detectors are made), opponent (the luma and two "
                           "opponent colour channels, R - G and R + G - 2B, one descriptor each, "
                           "joined: van de Sande et al., TPAMI 2010; about 2.4 times the vision cost "
-                          "of grey in the lab). They are "
-                          "detected on the luma either way", choices=("grey", "opponent"))
+                          "of grey in the lab) or auto (opponent in a scene of coded boards, lab and "
+                          "route, whose squares differ by colour where their grey pattern repeats: "
+                          "there 14 of 14 lab starts within the goal on SIFT, against 11 on grey; "
+                          "grey otherwise, the gallery and a user's room). They are detected on the "
+                          "luma either way", choices=("auto", "grey", "opponent"))
     estimator: str = _f("auto", "epipole estimator: magsac (MAGSAC++), ransac or lmeds (robust, "
                         "the inliers refitted by the 8-point algorithm and refined to the least "
                         "Sampson error), 8point (the paper's plain algorithm on every "

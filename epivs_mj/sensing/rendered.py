@@ -42,7 +42,7 @@ import cv2
 import numpy as np
 
 from epivs_mj.config import auto
-from epivs_mj.config.scenario import Scenario, estimator_of, features_of
+from epivs_mj.config.scenario import Scenario, descriptors_of, estimator_of, features_of
 from epivs_mj.geometry import TARGET, Pose
 from epivs_mj.sensing.reading import (
     Failure,
@@ -78,7 +78,8 @@ def params_of(scn: Scenario) -> VisionParams:
     return VisionParams(lk_window_px=v.lk_window_px, lk_levels=v.lk_levels,
                         lk_iterations=v.lk_iterations, lk_eps_px=v.lk_eps_px,
                         lk_predict=v.lk_predict, fb_max_px=v.fb_max_px,
-                        redetect_every=v.redetect_every, layout=scn.scene, descriptors=v.descriptors)
+                        redetect_every=v.redetect_every, layout=scn.scene,
+                        descriptors=descriptors_of(scn))
 
 
 def no_parallax_px(scn: Scenario) -> float:
@@ -150,6 +151,7 @@ class RenderedSensing:
         self.min_n = max(8, scn.vision.min_corners)
         self.planar_px = no_parallax_px(scn)
         self._i1 = self._i3 = self._i2 = Corners.empty()
+        self._i1k = self._i12 = Corners.empty()  # I1's and I2's points for the I1-I2 pair
         self._ar: Corners | None = None
         self._last: dict[str, tuple[float, float]] = {}
         self._first = False
@@ -191,6 +193,13 @@ class RenderedSensing:
             p = self.undistort(p)
         order = np.argsort(ids, kind="stable")
         return Corners(np.asarray(ids)[order], p[order])
+
+    def _take_current(self) -> None:
+        """The current image's points: ``_i2`` (the tracks, for I3), and ``_i12`` for the pair
+        with I1's ``_i1k`` (the same, but on generic features the tracks that hold an I1 feature
+        matched by descriptor: ``front.tracks12``)."""
+        self._i2 = self._measured(self.front.ids, self.front.pts)
+        self._i12 = self._measured(*self.front.tracks12()) if self.generic else self._i2
 
     def _pair(self, name: str, pa: np.ndarray, pb: np.ndarray) -> PairEstimate:
         """Epipoles (e_ab, e_ba) of matched positions (``Corners.matched``), with the guards of
@@ -340,7 +349,7 @@ class RenderedSensing:
         e13, e31 = self._initial(img)
         t0 = time.perf_counter()
         self.front.update(img)
-        self._i2 = self._measured(self.front.ids, self.front.pts)
+        self._take_current()
         return e13, e31, self._read(t0, t0, time.perf_counter())
 
     def _initial(self, img: np.ndarray) -> tuple[float, float]:
@@ -355,6 +364,7 @@ class RenderedSensing:
                 Failure.TOO_FEW_FEATURES, f"the initial image I1 has {n} {self.front.points}, fewer "
                 f"than vision.min_corners = {self.min_n}: the patterns are not in view")
         self._i1 = self._measured(self.front.ids, self.front.pts)
+        self._i1k = self._measured(*self.front.first12()) if self.generic else self._i1
         shared = len(np.intersect1d(self._i1.ids, self._i3.ids, assume_unique=True))
         if shared < self.min_n:
             raise SensingFailure(
@@ -372,8 +382,9 @@ class RenderedSensing:
         (``key.image``, RGB) the target I3; (e13, e31) and the current image's reading against it."""
         self._i3 = self._measured(*self.front.retarget(key.image))
         if self.generic:  # the current tracks were identified against the key: their ids changed
-            self._i2 = self._measured(self.front.ids, self.front.pts)
+            self._take_current()
         self._i1, self._ar, self._last = self._i2, None, {}
+        self._i1k = self._measured(*self.front.first12()) if self.generic else self._i1
         shared = len(np.intersect1d(self._i1.ids, self._i3.ids, assume_unique=True))
         if shared < self.min_n:
             raise SensingFailure(Failure.LOST_KEY, f"key {key.index} shares {shared} {self.front.points} "
@@ -399,7 +410,7 @@ class RenderedSensing:
             raise SensingFailure(
                 Failure.LOST_FEATURES, f"the current image tracks {len(self.front)} corners, fewer than "
                 f"vision.min_corners = {self.min_n}")
-        self._i2 = self._measured(self.front.ids, self.front.pts)
+        self._take_current()
         return self._read(t0, t1, t2)
 
     def _read(self, t0: float, t1: float, t2: float) -> Reading:
@@ -407,7 +418,7 @@ class RenderedSensing:
         tracked)."""
         p2, p3 = self._i2.matched(self._i3)  # for the I2-I3 pair and the arrival check
         p23 = self._pair("23", p2, p3)
-        p12 = self._pair("12", *self._i1.matched(self._i2))
+        p12 = self._pair("12", *self._i1k.matched(self._i12))
         par = self._pair("22ar", *self._i2.matched(self._ar)) if self._ar is not None else None
         t3 = time.perf_counter()
         if self._first and not p23.valid:  # the controller cannot start from a NaN e23(0), e32(0)

@@ -12,6 +12,9 @@ from __future__ import annotations
 import time
 from typing import Any
 
+from epivs_mj.config import auto
+from epivs_mj.config.schema import AUTO
+from epivs_mj.config.tables import CODED_SCENES
 from epivs_mj.studies.bench_setup import median
 
 #: (scene, features) pairs timed; the coded corners need the lab's codes.
@@ -51,7 +54,8 @@ def front_costs(frames: int = 20) -> dict[str, Any]:
         if feats != "coded" and not available(feats):
             continue
         i3, imgs = shots[scene]
-        front = front_of(feats, VisionParams(layout=scene))
+        desc = auto.descriptors(AUTO, scene in CODED_SCENES)  # as a scenario's default
+        front = front_of(feats, VisionParams(layout=scene, descriptors=desc))
         i3_ids = set(front.target(i3)[0].tolist())
         front.start(imgs[0])
         times = []

@@ -94,6 +94,15 @@ class GenericFront(_Tracks):
     def update(self, img: np.ndarray) -> None:
         self.tracker.update(img)
 
+    def first12(self) -> tuple[np.ndarray, np.ndarray]:
+        """(keys, positions) of I1's features for the I1-I2 pairs (``GenericTracker.first12``)."""
+        return self.tracker.first12()
+
+    def tracks12(self) -> tuple[np.ndarray, np.ndarray]:
+        """(keys, positions) of the current image's pairs with ``first12``: the tracks that hold
+        an I1 feature matched by descriptor (``GenericTracker.tracks12``)."""
+        return self.tracker.tracks12()
+
     def retarget(self, img: np.ndarray) -> tuple[np.ndarray, np.ndarray]:
         """A route's next key image as I3: its features; the current tracks are identified against
         them (their ids change: read ``ids`` again)."""

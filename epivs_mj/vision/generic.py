@@ -12,6 +12,15 @@ tracks that hold I3 ids and the new matches, whose outliers are dropped; and hal
 re-detections the holders are described again where they are and dropped when a descriptor is
 farther than ``identity_max`` from the I3 feature's it claims (``_check_identity``).
 No randomness: OpenCV's generator is seeded before each MAGSAC call (same images, same ids).
+
+The I1-I2 pairs (``tracks12``, ``first12``; ``GenericParams.relink12``): each track holds the index
+of an I1 feature (``ids1``), taken anew at each re-detection from the descriptors, as the I3 ids
+are: the detections are matched to I1's features (ratio test, then a MAGSAC++ F), and a track whose
+re-detection matched one holds it (one that did not holds none). Between re-detections
+Lucas-Kanade carries them. A track followed since I1 drifts on the surface as its blob's scale
+changes (snapped to re-detections, or not), and the I1-I2 epipoles of such tracks were 2-4 px off
+at the target, in a cycle of the re-detections; pairs of two detections matched by descriptor, as
+I2-I3's are, are not.
 """
 
 from __future__ import annotations
@@ -47,6 +56,7 @@ class GenericParams:
     min_levels: int = 4  # and pyramid levels (3 slip by a period of the checkerboards in turns)
     lost_fraction: float = 0.1  # a frame that drops more than this fraction of tracks re-detects
     seed: int = 0  # of cv2.setRNGSeed before each MAGSAC call
+    relink12: bool = True  # I1-I2 pairs by descriptor matches to I1 at each re-detection (else ids)
 
 
 def opponent(fp: FeatureParams, on: bool) -> FeatureParams:
@@ -82,6 +92,9 @@ class GenericTracker:
         self.pts = np.empty((0, 2), np.float32)
         self.flow = np.zeros((0, 2), np.float32)
         self._kps: list = []  # each track's keypoint (size, angle, octave) for describe_at
+        self.first = Features.empty(self.fp)  # I1's features (``start``, ``retarget``)
+        self.ids1 = np.empty(0, dtype=int)  # each track's I1 feature (index in ``first``; -1 none)
+        self._start_ids, self._start_pts = self.ids1, np.empty((0, 2), np.float32)  # I1's tracks
         self._gray: np.ndarray | None = None
         self._img: np.ndarray | None = None  # the frame as given (RGB: its colour for descriptors)
         self._next = FRESH
@@ -104,6 +117,32 @@ class GenericTracker:
     @property
     def n_matched_target(self) -> int:
         return int((self.ids < FRESH).sum())
+
+    def first12(self) -> tuple[np.ndarray, np.ndarray]:
+        """(keys, positions) of I1's features for the I1-I2 pairs: with ``relink12`` every I1
+        feature by its index, else the tracks as they started (their ids)."""
+        if not self.cfg.relink12:
+            return self._start_ids, self._start_pts
+        return np.arange(len(self.first)), self.first.pts
+
+    def tracks12(self) -> tuple[np.ndarray, np.ndarray]:
+        """(keys, positions) of the current image for its pairs with ``first12``."""
+        if not self.cfg.relink12:
+            return self.ids, self.pts
+        has = self.ids1 >= 0
+        return self.ids1[has], self.pts[has]
+
+    def _link1(self, feats: Features) -> np.ndarray:
+        """(N,) the I1 feature of each of ``feats`` (index in ``first``; -1 none): ratio-test
+        matches, then the inliers of a MAGSAC++ F between them."""
+        out = np.full(len(feats), -1)
+        if not self.cfg.relink12 or not len(feats) or len(self.first) < 2:
+            return out
+        ia, ib, _ = kp.match(feats.desc, self.first.desc, self.fp)
+        inl = self._inliers(feats.pts[ia], self.first.pts[ib])
+        if inl is not None:
+            out[ia[inl]] = ib[inl]
+        return out
 
     def positions(self) -> dict[int, np.ndarray]:
         """{id: (2,) OpenCV pixel position} of the current frame."""
@@ -154,11 +193,13 @@ class GenericTracker:
         ids[ia[inl[k:]]] = ib[inl[k:]]
         return ids, inl[:k]
 
-    def _set(self, ids: np.ndarray, pts: np.ndarray, kps: list, flow: np.ndarray | None = None) -> None:
+    def _set(self, ids: np.ndarray, pts: np.ndarray, kps: list, flow: np.ndarray | None = None,
+             ids1: np.ndarray | None = None) -> None:
         self.ids = np.asarray(ids, dtype=int)
         self.pts = np.asarray(pts, np.float32).reshape(-1, 2)
         self._kps = list(kps)
         self.flow = np.zeros_like(self.pts) if flow is None else np.asarray(flow, np.float32)
+        self.ids1 = np.full(len(self.ids), -1) if ids1 is None else np.asarray(ids1, dtype=int)
 
     def start(self, img: np.ndarray) -> None:
         """Detect and describe I1, identify its features against I3; the tracks start on all."""
@@ -168,9 +209,11 @@ class GenericTracker:
         order = np.argsort(ids < 0, kind="stable")  # the I3 holders first, else detector order
         sel = order[kp.thinned(f.pts[order], np.empty((0, 2)), self.cfg.min_distance_px,
                             self.cfg.max_tracks, g.shape)]
+        first = f
         f, ids = f.take(sel), ids[sel]
         ids[ids < 0] = self._fresh(int((ids < 0).sum()))
-        self._set(ids, f.pts, list(f.kps))
+        self._set(ids, f.pts, list(f.kps), ids1=sel)
+        self.first, self._start_ids, self._start_pts = first, self.ids.copy(), self.pts.copy()
         self._gray, self._img, self._frame, self._since = g, img, 0, 0
 
     def retarget(self, img: np.ndarray) -> int:
@@ -185,7 +228,15 @@ class GenericTracker:
             ids[np.flatnonzero(ok)] = got
             ids[ids < 0] = self._fresh(int((ids < 0).sum()))
             self.ids = ids
+            self._first_is(f, ok)
         return n
+
+    def _first_is(self, f: Features, ok: np.ndarray) -> None:
+        """I1 is the current image: its features the tracks ``ok`` of ``f`` (the tracks described)."""
+        self.first = f.take(ok)
+        self.ids1 = np.full(len(self.ids), -1)
+        self.ids1[np.flatnonzero(ok)] = np.arange(int(np.count_nonzero(ok)))
+        self._start_ids, self._start_pts = self.ids.copy(), self.pts.copy()
 
     def _lk(self, a: np.ndarray, b: np.ndarray, p0: np.ndarray, guess: np.ndarray | None,
             crit: tuple) -> tuple[np.ndarray, np.ndarray]:
@@ -214,6 +265,7 @@ class GenericTracker:
 
     def _keep(self, keep: np.ndarray) -> None:
         self.ids, self.pts, self.flow = self.ids[keep], self.pts[keep], self.flow[keep]
+        self.ids1 = self.ids1[keep]
         self._kps = [k for k, y in zip(self._kps, keep, strict=True) if y]
 
     def _check_identity(self, img: np.ndarray) -> None:
@@ -241,15 +293,23 @@ class GenericTracker:
         (their I3 id, where they match one that no track holds, or a fresh id)."""
         cfg = self.cfg
         f = kp.detect(img, self.fp)
+        link = self._link1(f)
         far = np.ones(len(f), dtype=bool)
         if len(self.ids) and len(f):
             d, j = Tree(self.pts).query(f.pts, k=1)
+            relinked = np.zeros(len(self.ids), dtype=bool)
             for i in np.flatnonzero(d <= cfg.same_px):  # its detection: no drift kept
                 self._kps[j[i]] = f.kps[i]
                 if self.fp.snap:
                     self.pts[j[i]] = f.pts[i]
+                if cfg.relink12 and not relinked[j[i]]:
+                    self.ids1[j[i]], relinked[j[i]] = link[i], True
+            if cfg.relink12:  # an I1 feature a re-detection took is no other track's
+                taken = np.isin(self.ids1, self.ids1[relinked & (self.ids1 >= 0)]) & ~relinked
+                self.ids1[taken] = -1
             far = d > cfg.min_distance_px
-        new = f.take(far)
+        new, new1 = f.take(far), link[far]
+        new1[np.isin(new1, self.ids1[self.ids1 >= 0])] = -1
         held = np.flatnonzero(self.ids < FRESH)
         ids, keep_held = self._identify(new, self.ids[held], self.pts[held])
         keep = np.ones(len(self.ids), dtype=bool)
@@ -259,13 +319,14 @@ class GenericTracker:
         order = np.argsort(ids < 0, kind="stable")  # new I3 holders first
         room = max(int((ids >= 0).sum()), cfg.max_tracks - len(self.ids))  # holders always enter
         sel = order[kp.thinned(new.pts[order], self.pts, cfg.min_distance_px, room, img.shape[:2])]
-        new, ids = new.take(sel), ids[sel]
+        new, ids, new1 = new.take(sel), ids[sel], new1[sel]
         ids[ids < 0] = self._fresh(int((ids < 0).sum()))
         moved = np.median(self.flow, axis=0) if len(self.flow) else np.zeros(2)
         self.added += len(new)
         self._set(np.concatenate((self.ids, ids)), np.vstack((self.pts, new.pts)),
                   self._kps + list(new.kps),
-                  np.vstack((self.flow, np.broadcast_to(moved, (len(new), 2)))))
+                  np.vstack((self.flow, np.broadcast_to(moved, (len(new), 2)))),
+                  np.concatenate((self.ids1, new1)))
 
     def update(self, img: np.ndarray) -> None:
         """Follow the tracks into the new frame, check identities, re-detect when due."""
