@@ -15,6 +15,7 @@ import cv2
 import numpy as np
 import pytest
 
+from epivs_mj.config import auto
 from epivs_mj.geometry import TARGET, Camera, Pose, epipole, fundamental_from_poses
 from epivs_mj.vision.detection import centred, gray
 from epivs_mj.vision.fundamental import pair_epipoles, sampson_errors
@@ -30,26 +31,27 @@ from epivs_mj.vision.keypoints import (
     distances,
     match,
 )
+from epivs_mj.vision.params import VisionParams
 
 CAM = Camera(640, 480, 6.0, 10.0)
 #: Starts 1.2-3.2 m from the target (each sees the far board and the two near ones of I3).
 STARTS = [Pose(-1.0, -3.0, 0.0), Pose(1.0, -2.5, -0.2), Pose(0.3, -1.2, 0.1), Pose(-0.5, -2.0, 0.15)]
 #: A turning drive: 0.22 m forward and 0.25 rad, 19 px of image motion a frame.
 DRIVE = [Pose(-0.5 + 0.1 * t, -2.0 + 0.2 * t, 0.15 - 0.25 * t) for t in np.linspace(0.0, 1.0, 10)]
-ORB_FAILS = pytest.mark.xfail(reason="ORB matches I3's far board only (one plane): I1-I3 epipoles "
-                              "tens to hundreds of px off on the lab scene", strict=False)
 
 
-def _kinds(orb_mark=None):
-    out = []
-    for k in KINDS:
-        marks = [] if available(k) else [pytest.mark.skip(reason=f"no {k} in this OpenCV build")]
-        if k == "orb":
-            if orb_mark is None:
-                continue
-            marks.append(orb_mark)
-        out.append(pytest.param(k, marks=marks))
-    return out
+def _kinds():
+    return [pytest.param(k, marks=[] if available(k) else
+                         [pytest.mark.skip(reason=f"no {k} in this OpenCV build")]) for k in KINDS]
+
+
+def _tracker(kind: str) -> GenericTracker:
+    """The tracker of ``kind``: SIFT and AKAZE on grey descriptors, as their defaults were chosen;
+    ORB on the lab's "auto" descriptors, the opponent channels (on the luma its matches mix up the
+    squares that repeat their grey pattern: I1-I3 epipoles up to 5000 px off)."""
+    if kind != "orb":
+        return GenericTracker(kind)
+    return GenericTracker(kind, VisionParams(descriptors=auto.descriptors(auto.AUTO, True)))
 
 
 @pytest.fixture(scope="module")
@@ -82,10 +84,10 @@ def _errors(p: np.ndarray, q: np.ndarray, a: Pose, b: Pose) -> tuple[float, floa
     return abs(est.e_ab - epipole(a, b, CAM.alpha)), abs(est.e_ba - epipole(b, a, CAM.alpha))
 
 
-@pytest.mark.parametrize("kind", _kinds(ORB_FAILS))
+@pytest.mark.parametrize("kind", _kinds())
 def test_initial_epipoles_from_identities(renders, kind):
     """I1-I3 epipoles from the pairs by identity, within 1.5 px median of eqs. (3)-(5)."""
-    tr = GenericTracker(kind)
+    tr = _tracker(kind)
     assert tr.take_target(renders["target"]) > 300
     errs = []
     for pose, img in zip(STARTS, renders["starts"], strict=True):
@@ -103,7 +105,7 @@ def test_drive_keeps_identities(renders, kind):
     """Along a turning drive the I3 holders stay on their I3 features (the analytic F's residual)
     and the I2-I3 epipoles stay within a few px of eqs. (3)-(5)."""
     frames = renders["drive"]
-    tr = GenericTracker(kind)
+    tr = _tracker(kind)
     tr.take_target(renders["target"])
     tr.start(frames[0])
     first = set(tr.ids.tolist())

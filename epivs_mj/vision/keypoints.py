@@ -44,6 +44,7 @@ class FeatureParams:
     orb_patch_px: int = 31  # ORB's patch (and border) size at the finest level
     orb_levels: int = 8
     orb_scale: float = 1.2
+    orb_first_level: int = 0  # ORB's pyramid level of the image itself (those above: upscaled)
     subpix_half: int = 0  # cornerSubPix half window on the keypoints (0: the detector's positions)
     ratio: float = 0.8  # Lowe's ratio test: best / second-best descriptor distance below this
     cross_check: bool = False  # keep only mutual best matches
@@ -104,6 +105,7 @@ def _detector(prm: FeatureParams):
     if prm.kind == "orb":
         return cv2.ORB_create(nfeatures=prm.max_features or 5000, scaleFactor=prm.orb_scale,
                               nlevels=prm.orb_levels, edgeThreshold=prm.orb_patch_px,
+                              firstLevel=prm.orb_first_level,
                               patchSize=prm.orb_patch_px, fastThreshold=int(prm.threshold))
     if prm.kind == "sift":
         return cv2.SIFT_create(nfeatures=prm.max_features, contrastThreshold=prm.threshold)
@@ -261,8 +263,17 @@ def thinned(pts: np.ndarray, taken: np.ndarray, r: float, most: int, shape: tupl
 
 #: Defaults per kind, measured on lab renders (I1 at 1.2-4 m from C3, I3 at C3; see the tests):
 #: SIFT as OpenCV ships it (oriented: upright SIFT matched 2-3x fewer); AKAZE with the upright MLDB
-#: descriptor (2x the correct matches of the oriented one); ORB upright with a 51 px patch and
-#: corner refinement (its detector positions are 1 px off median, 0.2 px refined). ``identity_max``:
+#: descriptor (2x the correct matches of the oriented one); ORB upright with a 51 px patch, ten
+#: pyramid levels at 1.25 with the image at the fourth (``orb_first_level`` 3: the three above it
+#: are upscaled, 1.95x at the top) and 6000 features. The lab's near boards are about six times
+#: larger in I3 than in I1, beyond ORB's eight levels at 1.2 from the image down: its matches to
+#: I3 then kept to the far board (depth-checked: 1-34 near-board matches of 130-1412), one plane,
+#: and the I1-I3 epipoles of eight lab starts were 0.0-1418 px off (median 73, on the lab's
+#: opponent descriptors); with the upscaled levels 0.4-1.4 px (median 0.6, 14-109 near-board
+#: matches of 381-2034). Its tracks do not snap to its re-detections (``snap`` off): FAST
+#: positions are neither saddles nor blob centres, and in the gallery snapped tracks lay 1.0 px
+#: off their I3 features, unsnapped ones 0.5 px. 6000 features and no snap took the gallery's
+#: closed-loop epipole error (``studies/features``) from 5.3 px to 1.3 px. ``identity_max``:
 #: about 2% of the correct tracks of three 10-frame drives rejected (SIFT L2 280: 6% of the nearest
 #: wrong I3 features accepted; AKAZE 110 bits of 486: 1.5%; ORB 135 bits of 256: the checkerboards'
 #: neighbours are nearer than the right feature, its check catches gross slips only). ``snap``
@@ -272,8 +283,9 @@ def thinned(pts: np.ndarray, taken: np.ndarray, r: float, most: int, shape: tupl
 DEFAULTS: dict[str, FeatureParams] = {
     "sift": FeatureParams(kind="sift", threshold=0.04, identity_max=280.0),
     "akaze": FeatureParams(kind="akaze", threshold=0.001, upright=True, identity_max=110.0),
-    "orb": FeatureParams(kind="orb", max_features=3000, threshold=20, upright=True, orb_patch_px=51,
-                         subpix_half=5, identity_max=135.0),
+    "orb": FeatureParams(kind="orb", max_features=6000, threshold=20, upright=True, orb_patch_px=51,
+                         orb_levels=10, orb_scale=1.25, orb_first_level=3, snap=False,
+                         identity_max=135.0),
 }
 
 
