@@ -10,12 +10,13 @@ turning drive, I2-I3: SIFT 0.28 / 0.56, AKAZE 0.30 / 0.82.
 from __future__ import annotations
 
 import math
+from pathlib import Path
 
 import cv2
 import numpy as np
 import pytest
 
-from epivs_mj.config import auto
+from epivs_mj.config import auto, scenario
 from epivs_mj.geometry import TARGET, Camera, Pose, epipole, fundamental_from_poses
 from epivs_mj.vision.detection import centred, gray
 from epivs_mj.vision.fundamental import pair_epipoles, sampson_errors
@@ -36,6 +37,9 @@ from epivs_mj.vision.params import VisionParams
 CAM = Camera(640, 480, 6.0, 10.0)
 #: Starts 1.2-3.2 m from the target (each sees the far board and the two near ones of I3).
 STARTS = [Pose(-1.0, -3.0, 0.0), Pose(1.0, -2.5, -0.2), Pose(0.3, -1.2, 0.1), Pose(-0.5, -2.0, 0.15)]
+#: Starts 45 deg off the target's axis, 1.5-1.7 m out: their I1-I3 SIFT matches gather on the far
+#: board and one near one, where a general F put the epipoles up to 9.6 px off.
+WIDE = [Pose(-0.9, -1.2, math.radians(-44.87)), Pose(1.2, -1.2, math.radians(45.0))]
 #: A turning drive: 0.22 m forward and 0.25 rad, 19 px of image motion a frame.
 DRIVE = [Pose(-0.5 + 0.1 * t, -2.0 + 0.2 * t, 0.15 - 0.25 * t) for t in np.linspace(0.0, 1.0, 10)]
 
@@ -66,7 +70,8 @@ def renders():
         return plant.render("onboard")
 
     try:
-        yield {"target": at(TARGET), "starts": [at(p) for p in STARTS], "drive": [at(p) for p in DRIVE]}
+        yield {"target": at(TARGET), "starts": [at(p) for p in STARTS], "drive": [at(p) for p in DRIVE],
+               "wide": [at(p) for p in WIDE]}
     finally:
         plant.close()
 
@@ -98,6 +103,25 @@ def test_initial_epipoles_from_identities(renders, kind):
         errs += _errors(p, q, pose, TARGET)
     assert np.median(errs) <= 1.5, errs
     assert max(errs) <= 3.0, errs
+
+
+def test_auto_estimator_takes_planar_motion_at_wide_starts(renders):
+    """vision.estimator = "auto" on generic features is the planar estimator (2 parameters): at
+    the wide starts, on the lab's SIFT defaults (opponent descriptors), its I1-I3 epipoles are
+    within 1.5 px (e13) and 3 px (e31, 450-600 px out) of eqs. (3)-(5); MAGSAC++ put them 3.7 and
+    9.6 px off. The coded corners keep MAGSAC++."""
+    lab = Path(__file__).parents[1] / "scenarios/rendered/lab_direct.toml"
+    assert scenario.estimator_of(scenario.load(lab)) == "magsac"
+    method = scenario.estimator_of(scenario.load(lab, ["vision.features=sift"]))
+    assert method == "planar"
+    tr = GenericTracker("sift", VisionParams(descriptors=auto.descriptors(auto.AUTO, True)))
+    tr.take_target(renders["target"])
+    for pose, img in zip(WIDE, renders["wide"], strict=True):
+        tr.start(img)
+        p, q = _held(tr)
+        est = pair_epipoles(p, q, method, 1.0, 0.5, alpha=CAM.alpha)
+        assert abs(est.e_ab - epipole(pose, TARGET, CAM.alpha)) <= 1.5, est
+        assert abs(est.e_ba - epipole(TARGET, pose, CAM.alpha)) <= 3.0, est
 
 
 @pytest.mark.parametrize("kind", _kinds())

@@ -57,13 +57,24 @@ def k0(tau: float) -> float:
     return min(K0_RANGE[1], max(K0_RANGE[0], K0_DELAY / tau))
 
 
-def estimator(name: str, sensing: str, route_active: bool) -> str:
-    """``vision.estimator``: the name, or for "auto" planar on a [route] (the 2-parameter essential
-    matrix of a level camera moving in the plane), else as before the planar estimator came: magsac
-    for rendered sensing, the paper's 8point otherwise (so results off routes did not change)."""
+def estimator(name: str, sensing: str, route_active: bool, generic: bool = False) -> str:
+    """``vision.estimator``: the name, or for "auto" planar (the 2-parameter essential matrix of a
+    level camera moving in the plane) on a [route] and on rendered generic features, else as before
+    the planar estimator came: magsac for rendered coded corners, the paper's 8point otherwise.
+
+    Why planar on generic features: their I1-I3 matches gather on the planes that keep their
+    look across the scale change, and a 7-parameter F fit there puts the epipoles off where the
+    two parameters of planar motion do not. Static I1-I3 pairs of the 14 lab starts on SIFT: at
+    (-0.9, -1.2, -44.9 deg) MAGSAC++ put e13, e31 3.7 and 9.6 px off, planar 0.6 and 1.1 px (the
+    other starts: at most 7.8 px against 3.2). Closed loop (``studies/features_lab_starts``): 14
+    of 14 converged, p95 2.14 cm and 0.28 deg, against 13 of 14 (one stopped short 0.80 deg
+    off, its heading set by the biased e31) on MAGSAC++. The coded corners keep MAGSAC++ (their
+    epipoles are 0.09 px off on it, and their logs stay as they were)."""
     if name != AUTO:
         return name
-    return "planar" if route_active else ("magsac" if sensing == "rendered" else "8point")
+    if route_active or (generic and sensing == "rendered"):
+        return "planar"
+    return "magsac" if sensing == "rendered" else "8point"
 
 
 def points_estimator(name: str, route_active: bool) -> str:

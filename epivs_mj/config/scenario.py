@@ -86,8 +86,9 @@ def gains_of(scn: Scenario) -> Gains:
 
 def estimator_of(scn: Scenario) -> str:
     """The epipole estimator a scenario's ``vision.estimator`` names, "auto" resolved
-    (``auto.estimator``)."""
-    return auto.estimator(scn.vision.estimator, scn.sensing, scn.route.active)
+    (``auto.estimator``: planar on generic features)."""
+    return auto.estimator(scn.vision.estimator, scn.sensing, scn.route.active,
+                          features_of(scn) != "coded")
 
 
 # --- reading ------------------------------------------------------------------------------------

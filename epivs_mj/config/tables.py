@@ -156,8 +156,10 @@ class VisionSpec:
                         "Sampson error), 8point (the paper's plain algorithm on every "
                         "correspondence), planar (the 2-parameter essential matrix of a level camera "
                         "moving in the plane, epivs_mj.vision.planar, with the controller's alpha) or auto "
-                        "(planar on a [route], magsac otherwise; points sensing: planar on a "
-                        "[route], the paper's 8point otherwise)",
+                        "(planar on a [route] and on generic features, whose I1-I3 matches gather on a "
+                        "few planes where a general F puts the epipoles off: 14 of 14 lab starts "
+                        "converged on SIFT, against 13 on magsac; magsac on the coded corners; "
+                        "points sensing: planar on a [route], the paper's 8point otherwise)",
                         choices=("auto", "magsac", "ransac", "lmeds", "8point", "planar"))
     undistort: str = _f("none", "none (the paper's uncalibrated camera: the corners go to F as "
                         "they are seen) or believed (the corners are undistorted with "
