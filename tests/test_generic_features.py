@@ -49,13 +49,16 @@ def _kinds():
                          [pytest.mark.skip(reason=f"no {k} in this OpenCV build")]) for k in KINDS]
 
 
+def _lab_tracker(kind: str) -> GenericTracker:
+    """The tracker of ``kind`` on the lab's "auto" descriptors, the opponent channels."""
+    return GenericTracker(kind, VisionParams(descriptors=auto.descriptors(auto.AUTO, True)))
+
+
 def _tracker(kind: str) -> GenericTracker:
     """The tracker of ``kind``: SIFT and AKAZE on grey descriptors, as their defaults were chosen;
-    ORB on the lab's "auto" descriptors, the opponent channels (on the luma its matches mix up the
-    squares that repeat their grey pattern: I1-I3 epipoles up to 5000 px off)."""
-    if kind != "orb":
-        return GenericTracker(kind)
-    return GenericTracker(kind, VisionParams(descriptors=auto.descriptors(auto.AUTO, True)))
+    ORB on the lab's (on the luma its matches mix up the squares that repeat their grey pattern:
+    I1-I3 epipoles up to 5000 px off)."""
+    return _lab_tracker(kind) if kind == "orb" else GenericTracker(kind)
 
 
 @pytest.fixture(scope="module")
@@ -114,7 +117,7 @@ def test_auto_estimator_takes_planar_motion_at_wide_starts(renders):
     assert scenario.estimator_of(scenario.load(lab)) == "magsac"
     method = scenario.estimator_of(scenario.load(lab, ["vision.features=sift"]))
     assert method == "planar"
-    tr = GenericTracker("sift", VisionParams(descriptors=auto.descriptors(auto.AUTO, True)))
+    tr = _lab_tracker("sift")
     tr.take_target(renders["target"])
     for pose, img in zip(WIDE, renders["wide"], strict=True):
         tr.start(img)
