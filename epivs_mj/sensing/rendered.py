@@ -194,6 +194,11 @@ class RenderedSensing:
         order = np.argsort(ids, kind="stable")
         return Corners(np.asarray(ids)[order], p[order])
 
+    def _take_first(self) -> None:
+        """I1's points for the I1-I2 pair, ``_i1k``: ``_i1``, or on generic features I1's own
+        features (``front.first12``), which the current tracks are relinked to by descriptor."""
+        self._i1k = self._measured(*self.front.first12()) if self.generic else self._i1
+
     def _take_current(self) -> None:
         """The current image's points: ``_i2`` (the tracks, for I3), and ``_i12`` for the pair
         with I1's ``_i1k`` (the same, but on generic features the tracks that hold an I1 feature
@@ -364,7 +369,7 @@ class RenderedSensing:
                 Failure.TOO_FEW_FEATURES, f"the initial image I1 has {n} {self.front.points}, fewer "
                 f"than vision.min_corners = {self.min_n}: the patterns are not in view")
         self._i1 = self._measured(self.front.ids, self.front.pts)
-        self._i1k = self._measured(*self.front.first12()) if self.generic else self._i1
+        self._take_first()
         shared = len(np.intersect1d(self._i1.ids, self._i3.ids, assume_unique=True))
         if shared < self.min_n:
             raise SensingFailure(
@@ -384,7 +389,7 @@ class RenderedSensing:
         if self.generic:  # the current tracks were identified against the key: their ids changed
             self._take_current()
         self._i1, self._ar, self._last = self._i2, None, {}
-        self._i1k = self._measured(*self.front.first12()) if self.generic else self._i1
+        self._take_first()
         shared = len(np.intersect1d(self._i1.ids, self._i3.ids, assume_unique=True))
         if shared < self.min_n:
             raise SensingFailure(Failure.LOST_KEY, f"key {key.index} shares {shared} {self.front.points} "
